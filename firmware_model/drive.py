@@ -1,0 +1,587 @@
+"""The drive application of one axis: CiA 402 state machine, modes, brake, servo and safety.
+
+This is the firmware's control side, below the CANopen services and above the joint port. It
+knows nothing of frames or of the object dictionary: the node (``node.py``) binds objects to the
+attributes and methods here. All quantities inside are the joint's SI units; the node converts
+from the bus's counts (0x2010:01 counts per unit) at the edge.
+
+Per servo tick (:meth:`Drive.step`): read the port, take a pending mode switch, decide the
+brake, work out the demand (stop ramp, brake-release hold, halt, or the mode's set point),
+deflect it by the software limits and the swing-time warning tracks, run the servo law, check
+the following error, write torque and brake to the port, and advance the state machine.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntFlag
+
+from firmware_model.brake import Brake
+from firmware_model.cia402 import (
+    CW_HALT,
+    BRAKE_RELEASED_STATES,
+    OptionCodes,
+    PowerStateMachine,
+    State,
+    StopRamp,
+)
+from firmware_model.port import JointPort
+from firmware_model.profile import Demand, profile_step, ramp_to_standstill
+from firmware_model.segments import (
+    InertiaControl,
+    InertiaSegment,
+    LocationSegment,
+    SegmentFollower,
+)
+from firmware_model.servo import ServoLaw
+from firmware_model.swing_time import WarningTracks
+
+MODE_NONE = 0
+MODE_PROFILE_POSITION = 1
+MODE_CSP = 8
+MODE_SEGMENT_TABLE = -1
+SUPPORTED_MODES = frozenset({MODE_NONE, MODE_PROFILE_POSITION, MODE_CSP, MODE_SEGMENT_TABLE})
+
+EMCY_FOLLOWING_ERROR = 0x8611
+
+SEG_START = 0x0001
+SEG_STOP = 0x0002
+SEG_CLEAR = 0x0004
+
+
+class JointStatus(IntFlag):
+    """Per-joint status of the seed's device (0x2310)."""
+
+    STARTED = 0x01
+    RUNNING = 0x02
+    TERMINATED = 0x04
+    ERROR = 0x08
+    STOPPED = 0x10
+
+
+class DriveRefusal(Exception):
+    """A request the drive cannot take in its present state (SDO abort 0x08000022)."""
+
+
+@dataclass
+class DriveParams:
+    """Configuration the drive works from, in SI units (the node converts from the OD)."""
+
+    counts_per_unit: float = 1e6
+    tau_max: float = 30.0  # N m (0x6072 per mille x 0x6076 rated torque)
+    rated_torque: float = 10.0  # N m
+    following_error_window: float = 0.2  # unit; math.inf when 0x6065 = 0xFFFFFFFF
+    following_error_timeout_us: int = 50_000
+    position_window: float = 0.002
+    position_window_time_us: int = 10_000
+    profile_velocity: float = 1.0
+    profile_acceleration: float = 2.0
+    profile_deceleration: float = 2.0
+    quick_stop_deceleration: float = 8.0
+    sw_min: float = -math.inf
+    sw_max: float = math.inf
+    tracks: WarningTracks = field(default_factory=lambda: WarningTracks(-3.0, -2.8, 2.8, 3.0))
+    standstill_velocity: float = 0.002
+    stop_timeout_us: int = 2_000_000
+    halt_option: int = 1
+    interpolation_period_us: int = 10_000
+    segment_capacity: int = 64
+
+
+class Drive:
+    """One axis of a CiA 402 servo drive."""
+
+    def __init__(self, port: JointPort, servo_period_us: int = 1000,
+                 params: DriveParams | None = None) -> None:
+        self.port = port
+        self.dt_us = servo_period_us
+        self.dt = servo_period_us * 1e-6
+        self.params = params or DriveParams()
+        self.options = OptionCodes()
+        self.sm = PowerStateMachine(self.options)
+        self.brake = Brake()
+        self.servo = ServoLaw()
+        self.now_us = 0
+        self.remote = False  # NMT operational: statusword bit 9
+        # inputs from the bus
+        self.controlword = 0
+        self.mode_requested = MODE_NONE
+        self.target_position = 0.0  # unit (0x607A / counts_per_unit)
+        self.target_counts = 0
+        self.torque_offset = 0.0  # N m (0x60B2)
+        # state
+        self.mode = MODE_NONE
+        self.position = 0.0
+        self.velocity = 0.0
+        self.torque = 0.0
+        self.demand = Demand(0.0)
+        self.hold_position: float | None = None
+        self.halted = False
+        self.internal_limit = False
+        self.following_error = 0.0
+        self._fe_since_us: int | None = None
+        self.following_error_flag = False
+        self.fault_codes: list[int] = []  # faults raised since the last reset, newest last
+        self.error_code = 0  # 0x603F
+        self.simulated_fault = 0  # 0x2700: a persistent fault cause while non-zero
+        self._stop_started_us: int | None = None
+        self._in_window_since_us: int | None = None
+        self.target_reached = False
+        # profile position
+        self._pp_target: float | None = None
+        self._pp_next: float | None = None
+        self.setpoint_ack = False
+        # cyclic synchronous position: linear interpolation between SYNC targets
+        self._csp_from = 0.0
+        self._csp_to = 0.0
+        self._csp_elapsed_us = 0
+        self._csp_valid = False
+        # segment-table mode
+        self.location_table: tuple[LocationSegment, ...] = ()
+        self.inertia_table: tuple[InertiaSegment, ...] = ()
+        self.follower: SegmentFollower | None = None
+        self.joint_status = JointStatus(0)
+        self.segment_armed = False
+        self.segment_stopping = False
+        self.parked = False  # brake closed by the drive itself after a segment move ended
+        self.then_tag = 0
+        self.resting_point = 0.0
+        self.inertia_control = 0
+        self.emcy_hook = None  # set by the node: callable(code) for faults
+        self.fault_reset_hook = None  # set by the node: callable() after transition 15
+        self._n_transitions = len(self.sm.transitions)
+
+    # ---- bus-side inputs ---------------------------------------------------------------------
+    def write_controlword(self, cw: int) -> None:
+        self.controlword = cw
+        self.halted = bool(cw & CW_HALT)
+        prev_bit4 = self._last_cw_bit4
+        self._last_cw_bit4 = bool(cw & 0x10)
+        self.sm.controlword(cw, fault_persists=self.simulated_fault != 0)
+        self._after_transitions()
+        if self.mode == MODE_PROFILE_POSITION and self.sm.state == State.OPERATION_ENABLED:
+            if cw & 0x10 and not prev_bit4:
+                self._pp_new_setpoint(cw)
+            elif not cw & 0x10:
+                self.setpoint_ack = False
+
+    _last_cw_bit4 = False
+
+    def request_mode(self, mode: int) -> None:
+        if mode not in SUPPORTED_MODES:
+            raise ValueError(f"mode of operation {mode} is not supported")
+        self.mode_requested = mode
+
+    def set_target_position(self, value_units: float, counts: int) -> None:
+        self.target_position = value_units
+        self.target_counts = counts
+
+    def on_sync(self) -> None:
+        """SYNC received (after the synchronous RPDOs have been applied)."""
+        if self.mode == MODE_CSP:
+            self._csp_from = self.demand.position if self._csp_valid else self.position
+            self._csp_to = self.target_position
+            self._csp_elapsed_us = 0
+            self._csp_valid = True
+        if self.segment_armed and self.brake.is_open and self._running_enabled():
+            self._start_segments()
+
+    def segment_control(self, value: int) -> None:
+        """0x2300 written: bit 0 start (on the next SYNC), bit 1 stop, bit 2 clear tables."""
+        if value & SEG_CLEAR:
+            if self.follower is not None or self.segment_armed:
+                raise DriveRefusal("cannot clear tables while a segment move is running")
+            self.location_table = ()
+            self.inertia_table = ()
+        if value & SEG_STOP:
+            if self.follower is not None or self.segment_armed:
+                self.segment_armed = False
+                self._stop_segments(JointStatus.STOPPED)
+        if value & SEG_START:
+            if self.sm.state != State.OPERATION_ENABLED or self.sm.pending is not None:
+                raise DriveRefusal("segment start needs Operation enabled")
+            if self.mode != MODE_SEGMENT_TABLE:
+                raise DriveRefusal("segment start needs the segment-table mode (-1)")
+            if not self.location_table:
+                raise DriveRefusal("no location table loaded")
+            if self.follower is not None or self.segment_armed:
+                raise DriveRefusal("a segment move is already running")
+            self.segment_armed = True
+            self.parked = False  # release the brake now; the move starts on the SYNC after
+            self.joint_status = JointStatus(0)
+
+    def load_location_table(self, table: tuple[LocationSegment, ...]) -> None:
+        if self.follower is not None or self.segment_armed:
+            raise DriveRefusal("cannot replace a table while a segment move is running")
+        self.location_table = table
+
+    def load_inertia_table(self, table: tuple[InertiaSegment, ...]) -> None:
+        if self.follower is not None or self.segment_armed:
+            raise DriveRefusal("cannot replace a table while a segment move is running")
+        self.inertia_table = table
+
+    def raise_fault(self, code: int) -> None:
+        """A fault signal (transition 13) with its EMCY error code."""
+        if self.sm.state in (State.FAULT_REACTION_ACTIVE, State.FAULT):
+            return
+        self.fault_codes.append(code)
+        self.error_code = code
+        if self.follower is not None or self.segment_armed:
+            self.segment_armed = False
+            self._stop_segments(JointStatus.ERROR)
+        self.sm.fault()
+        self._after_transitions()
+        if self.emcy_hook is not None:
+            self.emcy_hook(code)
+
+    def connection_lost(self, option: int) -> None:
+        """Heartbeat of the master lost: act per 0x6007 (the node has sent EMCY 0x8130)."""
+        if option == 1:
+            self.raise_fault(0x8130)
+        elif option == 2:
+            self.sm.controlword(0x0000)
+            self._after_transitions()
+        elif option == 3:
+            self.sm.controlword(0x0002)
+            self._after_transitions()
+
+    # ---- the servo tick -------------------------------------------------------------------------
+    def step(self) -> None:
+        dt, dt_us, prm = self.dt, self.dt_us, self.params
+        self.now_us += dt_us
+        p = self.position = self.port.position()
+        v = self.velocity = self.port.velocity()
+
+        if self.mode_requested != self.mode:
+            self._switch_mode()
+
+        sm = self.sm
+        release = sm.brake_release_allowed and not self.parked
+        self.brake.command(release)
+        self.brake.advance(dt_us)
+
+        stopped = False
+        tau_ff = 0.0
+        servo_on = sm.drive_function_enabled
+        if not (servo_on and (sm.stop_ramp is not None or self.halted)):
+            self._stop_started_us = None  # no stop in progress: the next one starts afresh
+        self.internal_limit = False
+        d = self.demand
+        if not servo_on:
+            d.position, d.velocity, d.acceleration = p, 0.0, 0.0
+            self.servo.reset()
+            stopped = abs(v) <= prm.standstill_velocity
+        else:
+            ramp = sm.stop_ramp
+            if ramp is not None:
+                stopped = self._follow_stop_ramp(ramp, prm.quick_stop_deceleration)
+            elif self.parked or not self.brake.is_open:
+                # Brake releasing (hold where we are; set points are not followed yet), or
+                # closing/closed after a segment move ended (hold until it has closed).
+                if self.hold_position is None:
+                    self.hold_position = p
+                d.position, d.velocity, d.acceleration = self.hold_position, 0.0, 0.0
+                if self.parked and self.brake.is_closed:
+                    servo_on = False
+            elif self.halted:
+                decel = (prm.profile_deceleration if prm.halt_option == 1
+                         else prm.quick_stop_deceleration)
+                ramp = StopRamp.SLOW_DOWN if prm.halt_option in (1, 2) else StopRamp.CURRENT_LIMIT
+                stopped = self._follow_stop_ramp(ramp, decel)
+                if self.follower is not None and not self.segment_stopping:
+                    self._stop_segments(JointStatus.STOPPED)
+            else:
+                self.hold_position = None
+                tau_ff, servo_on = self._mode_demand(p, v)
+            d.position = self._limit(d.position)
+
+        if servo_on:
+            fe = d.position - p
+            self.following_error = fe
+            tau = self.servo.torque(d.position, d.velocity, p, v, tau_ff, prm.tau_max, dt)
+            if self.servo.saturated:
+                self.internal_limit = True
+            self._check_following_error(fe)
+        else:
+            self.following_error = 0.0
+            self._fe_since_us = None
+            self.following_error_flag = False
+            tau = tau_ff if (self.follower is not None and sm.drive_function_enabled) else 0.0
+            tau = max(-prm.tau_max, min(prm.tau_max, tau))
+            self.servo.reset()
+        self.torque = tau
+        self.port.set_torque(tau)
+        self.port.set_brake(self.brake.engaged_command)
+
+        self._update_target_reached(p, v)
+        self._update_segments_after_step(p, v)
+        sm.update(stopped, self.brake.is_closed)
+        self._after_transitions()
+
+    # ---- statusword ---------------------------------------------------------------------------
+    @property
+    def statusword(self) -> int:
+        sw = self.sm.statusword_state_bits
+        if self.remote:
+            sw |= 0x0200
+        if self.target_reached:
+            sw |= 0x0400
+        if self.internal_limit:
+            sw |= 0x0800
+        if self.mode == MODE_PROFILE_POSITION:
+            if self.setpoint_ack:
+                sw |= 0x1000
+            if self.following_error_flag:
+                sw |= 0x2000
+        elif self.mode == MODE_CSP:
+            if self._following_command():
+                sw |= 0x1000
+            if self.following_error_flag:
+                sw |= 0x2000
+        elif self.mode == MODE_SEGMENT_TABLE:
+            if self.joint_status & JointStatus.RUNNING:
+                sw |= 0x1000
+            if self.following_error_flag:
+                sw |= 0x2000
+        if self.brake.is_open:
+            sw |= 0x4000  # manufacturer-specific bit 14: brake open
+        return sw
+
+    def _following_command(self) -> bool:
+        return (self.sm.state == State.OPERATION_ENABLED and self.sm.pending is None
+                and self.brake.is_open and not self.halted)
+
+    # ---- internals ----------------------------------------------------------------------------
+    def _running_enabled(self) -> bool:
+        return self.sm.state == State.OPERATION_ENABLED and self.sm.pending is None \
+            and not self.halted
+
+    def _after_transitions(self) -> None:
+        new = self.sm.transitions[self._n_transitions:]
+        self._n_transitions = len(self.sm.transitions)
+        for t in new:
+            if t in (4, 16):
+                # Enable operation: clear internal set points, start from where the joint is.
+                self.demand = Demand(self.position)
+                self.hold_position = None
+                self._pp_target = self._pp_next = None
+                self.setpoint_ack = False
+                self._csp_valid = False
+                self.segment_armed = False
+                self.follower = None
+                self.segment_stopping = False
+                self.parked = False
+                self.servo.reset()
+            elif t == 11 and (self.follower is not None or self.segment_armed):
+                self.segment_armed = False
+                self._stop_segments(JointStatus.STOPPED)
+            elif t == 15:
+                self.fault_codes.clear()
+                self.error_code = 0
+                if self.fault_reset_hook is not None:
+                    self.fault_reset_hook()
+        if self.follower is not None or self.segment_armed:
+            if self.sm.state not in BRAKE_RELEASED_STATES or (
+                    self.sm.pending is not None and not self.segment_stopping):
+                self.segment_armed = False
+                self._stop_segments(JointStatus.STOPPED)
+
+    def _switch_mode(self) -> None:
+        if self.follower is not None or self.segment_armed:
+            self.segment_armed = False
+            self._stop_segments(JointStatus.STOPPED)
+        self.mode = self.mode_requested
+        self.demand = Demand(self.position, 0.0, 0.0)
+        self._pp_target = self._pp_next = None
+        self.setpoint_ack = False
+        self._csp_valid = False
+        self.parked = False
+
+    def _follow_stop_ramp(self, ramp: StopRamp, decel: float) -> bool:
+        prm, d = self.params, self.demand
+        if self._stop_started_us is None:
+            self._stop_started_us = self.now_us
+            # Start the ramp from the motion as it is, so the stop is smooth.
+            d.position, d.velocity = self.position, self.velocity
+        if ramp is StopRamp.HOLD:
+            d.velocity = d.acceleration = 0.0
+            done = True
+        elif ramp in (StopRamp.SLOW_DOWN, StopRamp.QUICK_STOP):
+            if ramp is StopRamp.SLOW_DOWN:
+                decel = prm.profile_deceleration
+            done = ramp_to_standstill(d, decel, self.dt)
+        else:  # current / voltage limit: brake as hard as the torque limit allows
+            d.position, d.velocity, d.acceleration = self.position, 0.0, 0.0
+            done = True
+        standstill = abs(self.velocity) <= prm.standstill_velocity
+        timed_out = self.now_us - self._stop_started_us >= prm.stop_timeout_us
+        if done and (standstill or timed_out):
+            return True
+        return False
+
+    def _mode_demand(self, p: float, v: float) -> tuple[float, bool]:
+        """Demand for the active mode; returns (torque feed-forward, servo on)."""
+        d, prm = self.demand, self.params
+        mode = self.mode
+        if mode == MODE_CSP:
+            if self._csp_valid:
+                T = max(prm.interpolation_period_us, self.dt_us)
+                self._csp_elapsed_us = min(self._csp_elapsed_us + self.dt_us, T)
+                f = self._csp_elapsed_us / T
+                d.position = self._csp_from + (self._csp_to - self._csp_from) * f
+                d.velocity = 0.0 if f >= 1.0 else (self._csp_to - self._csp_from) / (T * 1e-6)
+                d.acceleration = 0.0
+            return self.torque_offset, True
+        if mode == MODE_PROFILE_POSITION:
+            if self._pp_target is not None:
+                arrived = profile_step(d, self._pp_target, prm.profile_velocity,
+                                       prm.profile_acceleration, prm.profile_deceleration,
+                                       self.dt)
+                if arrived:
+                    self._pp_target, self._pp_next = self._pp_next, None
+            return 0.0, True
+        if mode == MODE_SEGMENT_TABLE and self.follower is not None:
+            f = self.follower
+            if self.segment_stopping:
+                done = ramp_to_standstill(d, prm.quick_stop_deceleration, self.dt)
+                if done and abs(v) <= prm.standstill_velocity:
+                    self.segment_stopping = False
+                    self.follower = None
+                    self._park()
+                return 0.0, True
+            f.advance(self.dt_us)
+            if f.then_reached:
+                self.then_tag = f.then_reached[-1]
+                f.then_reached.clear()
+            s = f.sample()
+            d.position, d.velocity, d.acceleration = s.position, s.velocity, s.acceleration
+            self.inertia_control = int(s.control)
+            if s.control == InertiaControl.FREE:
+                return 0.0, False
+            if s.control == InertiaControl.FORCE:
+                return s.gravity, False
+            if s.control == InertiaControl.NODRIVE:
+                return 0.0, True
+            return s.inertia * s.acceleration + s.gravity, True
+        d.velocity = d.acceleration = 0.0  # no mode, or nothing to follow: hold
+        return 0.0, True
+
+    def _limit(self, s: float) -> float:
+        prm = self.params
+        if s < prm.sw_min:
+            s, self.internal_limit = prm.sw_min, True
+        elif s > prm.sw_max:
+            s, self.internal_limit = prm.sw_max, True
+        tr = prm.tracks
+        if s > tr.w2 or s < tr.w1:
+            self.internal_limit = True
+            return tr.clamp(s)
+        return s
+
+    def _check_following_error(self, fe: float) -> None:
+        prm = self.params
+        if abs(fe) > prm.following_error_window:
+            self.following_error_flag = True
+            if self._fe_since_us is None:
+                self._fe_since_us = self.now_us
+            elif self.now_us - self._fe_since_us >= prm.following_error_timeout_us:
+                self._fe_since_us = None
+                self.raise_fault(EMCY_FOLLOWING_ERROR)
+        else:
+            self.following_error_flag = False
+            self._fe_since_us = None
+
+    def _update_target_reached(self, p: float, v: float) -> None:
+        prm = self.params
+        if self.sm.state != State.OPERATION_ENABLED:
+            self.target_reached = False
+            self._in_window_since_us = None
+            return
+        if self.halted:
+            self.target_reached = abs(v) <= prm.standstill_velocity
+            return
+        if self.mode == MODE_SEGMENT_TABLE:
+            self.target_reached = bool(self.joint_status & JointStatus.TERMINATED)
+            return
+        if self.mode == MODE_PROFILE_POSITION:
+            goal = self._pp_target if self._pp_target is not None else self.demand.position
+            moving = self._pp_target is not None
+        elif self.mode == MODE_CSP:
+            goal, moving = self.target_position, False
+        else:
+            self.target_reached = False
+            return
+        if not moving and abs(goal - p) <= prm.position_window:
+            if self._in_window_since_us is None:
+                self._in_window_since_us = self.now_us
+            self.target_reached = (self.now_us - self._in_window_since_us
+                                   >= prm.position_window_time_us)
+        else:
+            self._in_window_since_us = None
+            self.target_reached = False
+
+    def _pp_new_setpoint(self, cw: int) -> None:
+        target = self.target_position
+        if cw & 0x40:  # relative
+            base = self._pp_target if self._pp_target is not None else self.demand.position
+            target = base + target
+        if self._pp_target is None or cw & 0x20:  # idle, or change set immediately
+            self._pp_target, self._pp_next = target, None
+        else:
+            self._pp_next = target
+        self.setpoint_ack = True
+
+    # ---- segment moves --------------------------------------------------------------------------
+    def _start_segments(self) -> None:
+        self.segment_armed = False
+        self.follower = SegmentFollower(self.location_table, self.inertia_table)
+        self.joint_status = JointStatus.STARTED | JointStatus.RUNNING
+        self.then_tag = 0
+        self._in_window_since_us = None
+        self.demand = Demand(self.position)
+
+    def _stop_segments(self, why: JointStatus) -> None:
+        """End a segment move early: STOPPED (someone stopped it) or ERROR (a fault)."""
+        status = self.joint_status & ~JointStatus.RUNNING
+        self.joint_status = status | why
+        if why == JointStatus.STOPPED and self._running_enabled() and self.follower is not None:
+            # Stop command or halt in Operation enabled: ramp down, then park the brake.
+            self.segment_stopping = True
+            self.demand.velocity = self.velocity
+            return
+        self.follower = None
+        self.segment_stopping = False
+
+    def _update_segments_after_step(self, p: float, v: float) -> None:
+        f = self.follower
+        if f is None or not f.finished or self.segment_stopping:
+            return
+        prm = self.params
+        if self.joint_status & JointStatus.RUNNING:
+            self.joint_status &= ~JointStatus.RUNNING
+            self._in_window_since_us = None
+            self._settle_since_us = self.now_us
+        settled = abs(f.end_position - p) <= prm.position_window \
+            and abs(v) <= prm.standstill_velocity
+        if settled:
+            if self._in_window_since_us is None:
+                self._in_window_since_us = self.now_us
+            if self.now_us - self._in_window_since_us >= prm.position_window_time_us:
+                self.joint_status |= JointStatus.TERMINATED
+                self.follower = None
+                self._park()
+        else:
+            self._in_window_since_us = None
+            if self.now_us - self._settle_since_us >= prm.stop_timeout_us:
+                self.joint_status |= JointStatus.ERROR  # could not settle on the target
+                self.follower = None
+                self._park()
+
+    _settle_since_us = 0
+
+    def _park(self) -> None:
+        """Motors stopped, brakes applied, resting point determined (the seed's termination)."""
+        self.parked = True
+        self.hold_position = self.position
+        self.resting_point = self.position

@@ -1,0 +1,213 @@
+"""The node's object dictionary at run time, built on canopen's LocalNode and SdoServer.
+
+canopen's ``LocalNode`` already stores values per (index, sub-index), checks existence,
+access and length, and calls read/write callbacks; its ``SdoServer`` speaks expedited and
+segmented SDO. This module adds what a drive needs on top:
+
+* one write path for every writer (SDO, RPDO, the node itself): value range from the EDS
+  (LowLimit/HighLimit -> 0x06090032/0x06090031), then the object's handler, which may refuse
+  with an abort code and so leave the old value in place;
+* live objects whose value is read from the drive when asked (statusword, position actual);
+* resets that restore the EDS defaults (reset node) or the communication area only
+  (reset communication), then replay the stored configuration into the drive;
+* an SDO server hardened against garbage: frames of the wrong length are ignored, segments
+  outside a transfer are refused, and a transfer's target is checked before its first segment.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+from collections.abc import Callable
+from typing import Any
+
+import canopen
+from canopen import objectdictionary as odmod
+from canopen.objectdictionary import ODVariable
+from canopen.sdo import SdoAbortedError, SdoServer
+from canopen.sdo.constants import (
+    REQUEST_DOWNLOAD,
+    REQUEST_SEGMENT_DOWNLOAD,
+    REQUEST_SEGMENT_UPLOAD,
+    REQUEST_UPLOAD,
+)
+
+logger = logging.getLogger(__name__)
+
+ABORT_WRITE_READ_ONLY = 0x06010002
+ABORT_NOT_IN_OD = 0x06020000
+ABORT_SUBINDEX = 0x06090011
+ABORT_VALUE_TOO_HIGH = 0x06090031
+ABORT_VALUE_TOO_LOW = 0x06090032
+ABORT_INVALID_VALUE = 0x06090030
+ABORT_MAX_LESS_MIN = 0x06090036
+ABORT_STATE = 0x08000022
+ABORT_COMMAND = 0x05040001
+
+Handler = Callable[[int, Any], None]
+Getter = Callable[[], Any]
+
+# struct codes of the fixed-size CiA 301 types, for PDO packing.
+STRUCT_CODES = {
+    odmod.BOOLEAN: "?", odmod.INTEGER8: "b", odmod.UNSIGNED8: "B", odmod.INTEGER16: "h",
+    odmod.UNSIGNED16: "H", odmod.INTEGER32: "i", odmod.UNSIGNED32: "I", odmod.REAL32: "f",
+    odmod.INTEGER64: "q", odmod.UNSIGNED64: "Q", odmod.REAL64: "d",
+}
+
+
+class DriveSdoServer(SdoServer):
+    """canopen's SDO server, with a drive's robustness against malformed requests."""
+
+    def __init__(self, rx_cobid: int, tx_cobid: int, node: ObjectStore,
+                 send: Callable[[int, bytes], None]) -> None:
+        super().__init__(rx_cobid, tx_cobid, node)
+        self._send = send
+        self._index = 0
+        self._subindex = 0
+        self._active: str | None = None  # "download" / "upload" while segmented
+        self._last_response = 0
+
+    def on_request(self, can_id: int, data: bytes, timestamp: float) -> None:
+        if len(data) != 8:
+            return  # CiA 301: SDO frames have DLC 8; anything else is not an SDO request
+        ccs = data[0] & 0xE0
+        if ccs == REQUEST_SEGMENT_DOWNLOAD and self._active != "download" \
+                or ccs == REQUEST_SEGMENT_UPLOAD and self._active != "upload":
+            self.abort(ABORT_COMMAND)  # a segment outside any transfer
+            return
+        if ccs == REQUEST_DOWNLOAD:
+            _, index, subindex = struct.unpack_from("<BHB", data)
+            self._index, self._subindex = index, subindex
+            try:
+                self._node.check_writable(index, subindex)
+            except SdoAbortedError as exc:
+                self.abort(exc.code)
+                return
+        self._last_response = 0
+        super().on_request(can_id, data, timestamp)
+        r = self._last_response
+        if r & 0xE0 == 0x80:  # aborted (by us), or the client's abort request
+            self._active = None
+        elif ccs == REQUEST_DOWNLOAD:
+            self._active = None if data[0] & 0x02 else "download"
+        elif ccs == REQUEST_SEGMENT_DOWNLOAD:
+            self._active = None if data[0] & 0x01 else "download"
+        elif ccs == REQUEST_UPLOAD:
+            self._active = None if r & 0x02 else "upload"
+        elif ccs == REQUEST_SEGMENT_UPLOAD:
+            self._active = None if r & 0x01 else "upload"
+        else:
+            self._active = None
+
+    def send_response(self, response: bytes) -> None:
+        self._last_response = response[0]
+        self._send(self.tx_cobid, bytes(response))
+
+    def abort(self, abort_code: int = 0x08000000) -> None:
+        self._active = None
+        super().abort(abort_code)
+
+
+class ObjectStore(canopen.LocalNode):
+    """A LocalNode whose writes go through drive handlers and whose resets follow CiA 301."""
+
+    def __init__(self, node_id: int, od: canopen.ObjectDictionary,
+                 send: Callable[[int, bytes], None]) -> None:
+        super().__init__(node_id, od)
+        # LocalNode wires its own NmtSlave/heartbeat thread to 0x1017; this node does NMT and
+        # heartbeat itself in virtual time, so drop that callback.
+        self._write_callbacks.clear()
+        self.sdo = DriveSdoServer(0x600 + node_id, 0x580 + node_id, self, send)
+        self._handlers: dict[tuple[int, int | None], Handler] = {}
+        self._getters: dict[tuple[int, int], Getter] = {}
+        self._config: list[tuple[int, int | None]] = []
+        self.stored: dict[tuple[int, int], Any] = {}  # the drive's non-volatile parameters
+        self.add_read_callback(self._on_read)
+        self.add_write_callback(self._on_write)
+
+    # ---- registration ----------------------------------------------------------------------
+    def live(self, index: int, subindex: int, getter: Getter) -> None:
+        """The object's value is ``getter()`` whenever it is read (SDO upload or TPDO)."""
+        self._getters[(index, subindex)] = getter
+
+    def on_write(self, index: int, handler: Handler, subindex: int | None = None,
+                 config: bool = True) -> None:
+        """Call ``handler(subindex, value)`` before a write is stored; it may raise
+        ``SdoAbortedError`` to refuse it. ``config`` handlers are replayed after a reset with the
+        restored values, so they must be idempotent; command objects pass ``config=False``."""
+        self._handlers[(index, subindex)] = handler
+        if config:
+            self._config.append((index, subindex))
+
+    def getter(self, index: int, subindex: int) -> Getter:
+        """A fast reader of the object's current value (for PDO packing)."""
+        live = self._getters.get((index, subindex))
+        if live is not None:
+            return live
+        return lambda: self.value(index, subindex)
+
+    # ---- access -------------------------------------------------------------------------------
+    def find(self, index: int, subindex: int) -> ODVariable:
+        return self._find_object(index, subindex)
+
+    def check_writable(self, index: int, subindex: int) -> None:
+        if not self.find(index, subindex).writable:
+            raise SdoAbortedError(ABORT_WRITE_READ_ONLY)
+
+    def value(self, index: int, subindex: int = 0) -> Any:
+        obj = self._find_object(index, subindex)
+        return obj.decode_raw(self.get_data(index, subindex))
+
+    def write(self, index: int, subindex: int, value: Any) -> None:
+        """Write a value through the full path (checks + handler), as an SDO client would."""
+        obj = self._find_object(index, subindex)
+        self.set_data(index, subindex, obj.encode_raw(value), check_writable=True)
+
+    def set_local(self, index: int, subindex: int, value: Any) -> None:
+        """The drive updates one of its own (usually read-only) objects: no checks, no handler."""
+        obj = self._find_object(index, subindex)
+        self.data_store.setdefault(index, {})[subindex] = obj.encode_raw(value)
+
+    def _on_read(self, index: int, subindex: int, od: ODVariable) -> Any:
+        getter = self._getters.get((index, subindex))
+        return getter() if getter is not None else None
+
+    def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
+        value = od.decode_raw(bytes(data))
+        if isinstance(value, int) and not isinstance(value, bool):
+            if od.min is not None and value < od.min:
+                raise SdoAbortedError(ABORT_VALUE_TOO_LOW)
+            if od.max is not None and value > od.max:
+                raise SdoAbortedError(ABORT_VALUE_TOO_HIGH)
+        handler = self._handlers.get((index, subindex)) or self._handlers.get((index, None))
+        if handler is not None:
+            handler(subindex, value)
+
+    # ---- resets ---------------------------------------------------------------------------------
+    def reset(self, communication_only: bool) -> None:
+        """Restore EDS defaults (all objects, or 0x1000-0x1FFF) and the stored parameters."""
+        if communication_only:
+            for index in [i for i in self.data_store if 0x1000 <= i <= 0x1FFF]:
+                del self.data_store[index]
+        else:
+            self.data_store.clear()
+        for (index, subindex), value in self.stored.items():
+            if communication_only and not 0x1000 <= index <= 0x1FFF:
+                continue
+            self.set_local(index, subindex, value)
+        self.replay_config(communication_only)
+
+    def replay_config(self, communication_only: bool = False) -> None:
+        """Feed every configuration handler its object's present value."""
+        for index, subindex in self._config:
+            if communication_only and not 0x1000 <= index <= 0x1FFF:
+                continue
+            obj = self.object_dictionary[index]
+            subs = [subindex] if subindex is not None else (
+                [0] if isinstance(obj, ODVariable) else [s for s in obj.subindices])
+            for s in subs:
+                try:
+                    value = self.value(index, s)
+                except SdoAbortedError:
+                    continue
+                self._handlers[(index, subindex)](s, value)

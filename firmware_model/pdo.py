@@ -1,0 +1,264 @@
+"""Process data objects on the node side: what canopen's LocalNode does not do.
+
+* RPDOs: a received frame is unpacked by its mapping and each value is written through the
+  object store, so a PDO write meets the same range checks and drive handlers as an SDO write.
+  Synchronous RPDOs (types 0-240) are latched and applied at the next SYNC; event RPDOs
+  (254/255) are applied at once. A write the drive refuses keeps the old value and raises an
+  EMCY warning (0x6320); a frame shorter than the mapping raises EMCY 0x8210.
+* TPDOs: sent on every n-th SYNC (types 1-240), at SYNC when changed (type 0), or on change
+  and on the event timer (254/255) subject to the inhibit time.
+* Remapping by SDO, with the CiA 301 procedure enforced: a PDO's mapping can be changed only
+  while it is invalid (COB-ID bit 31), entries only while sub-index 0 is 0, and sub-index 0 is
+  checked against the entries (mappable, direction, at most 64 bits) when it is set.
+
+Each PDO is compiled once into a ``struct`` format and a list of getters or object addresses;
+recompiled only when its parameters are written. That keeps the SYNC path free of per-entry
+dictionary look-ups.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from canopen.sdo import SdoAbortedError
+
+from firmware_model.object_store import (
+    ABORT_INVALID_VALUE,
+    ABORT_STATE,
+    ABORT_VALUE_TOO_HIGH,
+    STRUCT_CODES,
+    ObjectStore,
+)
+
+PDO_INVALID = 0x80000000
+RTR_NOT_ALLOWED = 0x40000000
+EXTENDED_ID = 0x20000000
+ABORT_NOT_MAPPABLE = 0x06040041
+ABORT_PDO_LENGTH = 0x06040042
+ABORT_PARAM_INCOMPATIBLE = 0x06040043
+ABORT_NOT_IN_OD = 0x06020000
+
+EMCY_PDO_LENGTH = 0x8210
+EMCY_PDO_LENGTH_EXCEEDED = 0x8220
+EMCY_PARAMETER = 0x6320
+
+DUMMY_SIZES = {0x0002: 8, 0x0003: 16, 0x0004: 32, 0x0005: 8, 0x0006: 16, 0x0007: 32}
+
+
+@dataclass
+class CompiledPdo:
+    number: int  # 0..3
+    cob_id: int
+    valid: bool
+    trans_type: int
+    inhibit_us: int = 0
+    event_timer_us: int = 0
+    entries: list[tuple[int, int, int]] = field(default_factory=list)  # index, sub, bits
+    fmt: struct.Struct = field(default_factory=lambda: struct.Struct("<"))
+    getters: list[Callable[[], Any]] = field(default_factory=list)
+    # TPDO run-time state
+    sync_count: int = 0
+    last_data: bytes | None = None
+    last_sent_us: int = -(1 << 62)
+    # RPDO run-time state
+    latched: bytes | None = None
+
+
+class PdoEngine:
+    """Both directions of PDO for one node."""
+
+    def __init__(self, store: ObjectStore, send: Callable[[int, bytes], None],
+                 emcy: Callable[[int], None]) -> None:
+        self.store = store
+        self.send = send
+        self.emcy = emcy
+        self.rpdos: list[CompiledPdo] = []
+        self.tpdos: list[CompiledPdo] = []
+        self.rx_by_cob: dict[int, CompiledPdo] = {}
+        self.event_tpdos: list[CompiledPdo] = []
+        self.sync_tpdos: list[CompiledPdo] = []
+        self._dirty = True
+        for base in (0x1400, 0x1600, 0x1800, 0x1A00):
+            for n in range(4):
+                store.on_write(base + n, self._make_handler(base, n), config=False)
+
+    # ---- configuration --------------------------------------------------------------------
+    def _make_handler(self, base: int, n: int) -> Callable[[int, Any], None]:
+        is_tx = base >= 0x1800
+        comm = (0x1800 if is_tx else 0x1400) + n
+        mapping = (0x1A00 if is_tx else 0x1600) + n
+
+        def handler(sub: int, value: Any) -> None:
+            cob = self.store.value(comm, 1)
+            valid = not cob & PDO_INVALID
+            if base in (0x1400, 0x1800):
+                if sub == 1:
+                    if value & EXTENDED_ID:
+                        raise SdoAbortedError(ABORT_INVALID_VALUE)  # 29-bit ids not supported
+                    new_valid = not value & PDO_INVALID
+                    if valid and new_valid and (value & 0x7FF) != (cob & 0x7FF):
+                        raise SdoAbortedError(ABORT_INVALID_VALUE)  # change id only when invalid
+                    if new_valid and not valid:
+                        self._check_mapping(mapping, self.store.value(mapping, 0), is_tx)
+                elif sub == 2:
+                    if not (value <= 240 or value in (254, 255)):
+                        raise SdoAbortedError(ABORT_INVALID_VALUE)  # no RTR-only types
+                elif sub == 3 and valid:
+                    raise SdoAbortedError(ABORT_INVALID_VALUE)  # inhibit time only when invalid
+            else:
+                if valid:
+                    raise SdoAbortedError(ABORT_STATE)  # mapping only while the PDO is invalid
+                if sub == 0:
+                    if value > 8:
+                        raise SdoAbortedError(ABORT_VALUE_TOO_HIGH)
+                    self._check_mapping(mapping, value, is_tx)
+                else:
+                    if self.store.value(mapping, 0) != 0:
+                        raise SdoAbortedError(ABORT_STATE)  # set sub-index 0 to 0 first
+                    if value:
+                        self._check_entry(value, is_tx)
+            self._dirty = True
+
+        return handler
+
+    def _check_entry(self, entry: int, is_tx: bool) -> int:
+        index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+        if not is_tx and index in DUMMY_SIZES and sub == 0:
+            if bits != DUMMY_SIZES[index]:
+                raise SdoAbortedError(ABORT_PARAM_INCOMPATIBLE)
+            return bits
+        try:
+            obj = self.store.find(index, sub)
+        except SdoAbortedError:
+            raise SdoAbortedError(ABORT_NOT_IN_OD) from None
+        if not obj.pdo_mappable or obj.data_type not in STRUCT_CODES:
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE)
+        if (is_tx and not obj.readable) or (not is_tx and not obj.writable):
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE)
+        if bits != len(obj):
+            raise SdoAbortedError(ABORT_PARAM_INCOMPATIBLE)
+        return bits
+
+    def _check_mapping(self, mapping: int, count: int, is_tx: bool) -> None:
+        total = 0
+        for i in range(1, count + 1):
+            entry = self.store.value(mapping, i)
+            if not entry:
+                raise SdoAbortedError(ABORT_NOT_MAPPABLE)
+            total += self._check_entry(entry, is_tx)
+        if total > 64:
+            raise SdoAbortedError(ABORT_PDO_LENGTH)
+
+    def reconfigure(self) -> None:
+        """Mark every PDO for recompilation (after a reset restored the defaults)."""
+        self._dirty = True
+
+    def compile(self) -> None:
+        if not self._dirty:
+            return
+        self._dirty = False
+        old_tx = {p.number: p for p in self.tpdos}
+        self.rpdos = [self._compile(0x1400 + n, 0x1600 + n, n, False) for n in range(4)]
+        self.tpdos = [self._compile(0x1800 + n, 0x1A00 + n, n, True) for n in range(4)]
+        for p in self.tpdos:  # keep run-time counters across a recompilation
+            if p.number in old_tx and old_tx[p.number].cob_id == p.cob_id:
+                p.last_sent_us = old_tx[p.number].last_sent_us
+        self.rx_by_cob = {p.cob_id: p for p in self.rpdos if p.valid}
+        self.sync_tpdos = [p for p in self.tpdos if p.valid and p.trans_type <= 240]
+        self.event_tpdos = [p for p in self.tpdos if p.valid and p.trans_type >= 254]
+
+    def _compile(self, comm: int, mapping: int, n: int, is_tx: bool) -> CompiledPdo:
+        v = self.store.value
+        cob = v(comm, 1)
+        p = CompiledPdo(number=n, cob_id=cob & 0x7FF, valid=not cob & PDO_INVALID,
+                        trans_type=v(comm, 2))
+        if is_tx:
+            p.inhibit_us = v(comm, 3) * 100
+            p.event_timer_us = v(comm, 5) * 1000
+        codes = []
+        for i in range(1, v(mapping, 0) + 1):
+            entry = v(mapping, i)
+            index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+            p.entries.append((index, sub, bits))
+            if index in DUMMY_SIZES and sub == 0:
+                codes.append(f"{bits // 8}x")
+                continue
+            obj = self.store.find(index, sub)
+            codes.append(STRUCT_CODES[obj.data_type])
+            if is_tx:
+                p.getters.append(self.store.getter(index, sub))
+        p.fmt = struct.Struct("<" + "".join(codes))
+        return p
+
+    # ---- receive --------------------------------------------------------------------------
+    def on_rpdo(self, pdo: CompiledPdo, data: bytes) -> None:
+        size = pdo.fmt.size
+        if len(data) < size:
+            self.emcy(EMCY_PDO_LENGTH)
+            return
+        if len(data) > size:
+            self.emcy(EMCY_PDO_LENGTH_EXCEEDED)
+            return
+        if pdo.trans_type <= 240:
+            pdo.latched = bytes(data)
+        else:
+            self._apply(pdo, data)
+
+    def apply_latched(self) -> None:
+        """At SYNC: apply the synchronous RPDOs received since the last SYNC."""
+        for pdo in self.rpdos:
+            if pdo.latched is not None:
+                data, pdo.latched = pdo.latched, None
+                self._apply(pdo, data)
+
+    def _apply(self, pdo: CompiledPdo, data: bytes) -> None:
+        offset = 0
+        for index, sub, bits in pdo.entries:
+            n = bits // 8
+            if not (index in DUMMY_SIZES and sub == 0):
+                try:
+                    self.store.set_data(index, sub, data[offset:offset + n])
+                except SdoAbortedError:
+                    self.emcy(EMCY_PARAMETER)  # refused: the old value stays
+            offset += n
+
+    # ---- transmit -------------------------------------------------------------------------
+    def _pack(self, pdo: CompiledPdo) -> bytes:
+        return pdo.fmt.pack(*[g() for g in pdo.getters])
+
+    def on_sync(self, now_us: int) -> None:
+        for pdo in self.sync_tpdos:
+            if pdo.trans_type == 0:
+                data = self._pack(pdo)
+                if data != pdo.last_data:
+                    self._transmit(pdo, data, now_us)
+                continue
+            pdo.sync_count += 1
+            if pdo.sync_count >= pdo.trans_type:
+                pdo.sync_count = 0
+                self._transmit(pdo, self._pack(pdo), now_us)
+
+    def poll_events(self, now_us: int) -> None:
+        """Each servo tick: send event TPDOs that changed or whose event timer ran out."""
+        for pdo in self.event_tpdos:
+            if now_us - pdo.last_sent_us < pdo.inhibit_us:
+                continue
+            data = self._pack(pdo)
+            timer_due = pdo.event_timer_us and now_us - pdo.last_sent_us >= pdo.event_timer_us
+            if data != pdo.last_data or timer_due:
+                self._transmit(pdo, data, now_us)
+
+    def _transmit(self, pdo: CompiledPdo, data: bytes, now_us: int) -> None:
+        pdo.last_data = data
+        pdo.last_sent_us = now_us
+        self.send(pdo.cob_id, data)
+
+    def reset_counters(self) -> None:
+        for pdo in self.tpdos:
+            pdo.sync_count = 0
+            pdo.last_data = None
+        for pdo in self.rpdos:
+            pdo.latched = None

@@ -1,0 +1,51 @@
+"""The joint servo law: position control with velocity damping, feed-forward, torque limit.
+
+    tau = Kp (p_d - p) + Kd (v_d - v) + Ki * integral(p_d - p) + tau_ff,   |tau| <= tau_max
+
+``tau_ff`` is J(t) * a_d + G(t) from the inertia segment in segment-table mode, or the torque
+offset 0x60B2 in cyclic synchronous position mode. The integrator is clamped (anti-windup) and
+frozen while the output saturates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class ServoGains:
+    kp: float = 400.0
+    kd: float = 40.0
+    ki: float = 0.0
+    integral_limit: float = 0.0  # N m; 0 disables the integrator
+
+
+class ServoLaw:
+    def __init__(self, gains: ServoGains | None = None) -> None:
+        self.gains = gains or ServoGains()
+        self.integral = 0.0
+        self.saturated = False
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self.saturated = False
+
+    def torque(self, p_d: float, v_d: float, p: float, v: float, tau_ff: float,
+               tau_max: float, dt: float) -> float:
+        g = self.gains
+        err = p_d - p
+        tau = g.kp * err + g.kd * (v_d - v) + tau_ff
+        if g.ki and g.integral_limit > 0.0:
+            if not self.saturated:
+                self.integral += g.ki * err * dt
+                lim = g.integral_limit
+                self.integral = max(-lim, min(lim, self.integral))
+            tau += self.integral
+        if tau > tau_max:
+            self.saturated = True
+            return tau_max
+        if tau < -tau_max:
+            self.saturated = True
+            return -tau_max
+        self.saturated = False
+        return tau
