@@ -200,13 +200,19 @@ events = st.lists(st.one_of(
 ), max_size=60)
 
 
-@settings(max_examples=400, deadline=None)
-@given(events, st.integers(0, 8), st.integers(0, 1), st.integers(0, 1), st.integers(0, 4))
-def test_machine_only_takes_transitions_of_the_table(evs, qs, sd, do, fr):
-    sm = PowerStateMachine(OptionCodes(qs, sd, do, fr))
+STARTS = [S.NOT_READY_TO_SWITCH_ON, *PATH, S.FAULT, S.FAULT_REACTION_ACTIVE]
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.sampled_from(STARTS), events, st.integers(0, 8), st.integers(0, 1), st.integers(0, 1),
+       st.integers(0, 4))
+def test_machine_only_takes_transitions_of_the_table(start, evs, qs, sd, do, fr):
+    options = OptionCodes(qs, sd, do, fr)
+    sm = PowerStateMachine(options) if start == S.NOT_READY_TO_SWITCH_ON \
+        else machine_in(start, options)
     state = sm.state
     seen = len(sm.transitions)
-    last_cw = 0
+    last_cw = sm._last_cw
     disable_voltage_in_qsa = False
     for kind, arg in evs:
         before = state
@@ -246,3 +252,5 @@ def test_machine_only_takes_transitions_of_the_table(evs, qs, sd, do, fr):
         if sm.state == S.FAULT:
             assert sm.pending is None and not sm.power_on
         assert sm.state != S.NOT_READY_TO_SWITCH_ON or sm.transitions == [0]
+        if sm.state == S.QUICK_STOP_ACTIVE and qs >= 5 and sm.pending is None:
+            assert sm.brake_release_allowed  # codes 5..8 stay in QSA holding, brake open
