@@ -116,6 +116,7 @@ class Drive:
         self.velocity = 0.0
         self.torque = 0.0
         self.demand = Demand(0.0)
+        self.set_point = 0.0  # the servo's position set point: demand after limits (0x6062)
         self.hold_position: float | None = None
         self.halted = False
         self.internal_limit = False
@@ -294,12 +295,13 @@ class Drive:
             else:
                 self.hold_position = None
                 tau_ff, servo_on = self._mode_demand(p, v)
-            d.position = self._limit(d.position)
+        sp, sv = self._limit(d.position, d.velocity)
+        self.set_point = sp
 
         if servo_on:
-            fe = d.position - p
+            fe = sp - p
             self.following_error = fe
-            tau = self.servo.torque(d.position, d.velocity, p, v, tau_ff, prm.tau_max, dt)
+            tau = self.servo.torque(sp, sv, p, v, tau_ff, prm.tau_max, dt)
             if self.servo.saturated:
                 self.internal_limit = True
             self._check_following_error(fe)
@@ -467,17 +469,25 @@ class Drive:
         d.velocity = d.acceleration = 0.0  # no mode, or nothing to follow: hold
         return 0.0, True
 
-    def _limit(self, s: float) -> float:
+    def _limit(self, s: float, v: float) -> tuple[float, float]:
+        """The servo's set point from the demand: software limits, then the swing-time tracks.
+
+        The generator's own demand is left alone (it keeps its motion state); the velocity
+        demand is scaled by the slope of the deflection so the damping term does not push the
+        joint on into the track.
+        """
         prm = self.params
         if s < prm.sw_min:
-            s, self.internal_limit = prm.sw_min, True
+            s, v, self.internal_limit = prm.sw_min, 0.0, True
         elif s > prm.sw_max:
-            s, self.internal_limit = prm.sw_max, True
+            s, v, self.internal_limit = prm.sw_max, 0.0, True
         tr = prm.tracks
         if s > tr.w2 or s < tr.w1:
             self.internal_limit = True
-            return tr.clamp(s)
-        return s
+            w, d = (tr.w2, tr.l2 - tr.w2) if s > tr.w2 else (tr.w1, tr.l1 - tr.w1)
+            slope = d * d / (d + (s - w)) ** 2
+            return tr.clamp(s), v * slope
+        return s, v
 
     def _check_following_error(self, fe: float) -> None:
         prm = self.params

@@ -262,7 +262,7 @@ class ServoNode:
 
         s.live(0x6041, 0, lambda: node.drive.statusword)
         s.live(0x6061, 0, lambda: node.drive.mode)
-        s.live(0x6062, 0, lambda: _int32(node.drive.demand.position * cpu()))
+        s.live(0x6062, 0, lambda: _int32(node.drive.set_point * cpu()))
         s.live(0x6064, 0, lambda: _int32(node.drive.position * cpu()))
         s.live(0x606C, 0, lambda: _int32(node.drive.velocity * cpu()))
         s.live(0x6077, 0, lambda: _int16(

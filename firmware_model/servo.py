@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 @dataclass
 class ServoGains:
-    kp: float = 400.0
-    kd: float = 40.0
-    ki: float = 0.0
-    integral_limit: float = 0.0  # N m; 0 disables the integrator
+    kp: float = 2000.0
+    kd: float = 60.0
+    ki: float = 20000.0
+    integral_limit: float = 10.0  # N m; 0 disables the integrator
 
 
 class ServoLaw:

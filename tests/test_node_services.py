@@ -63,7 +63,7 @@ def test_reset_communication_and_reset_node(rig):
     assert rig.master.sdo[0x2400][1].raw == 123.0  # application objects kept
     assert rig.master.sdo[0x605A].raw == 6
     rig.link.deliver(0x000, bytes([0x81, NODE_ID]))
-    assert rig.master.sdo[0x2400][1].raw == 400.0  # everything back to the EDS defaults
+    assert rig.master.sdo[0x2400][1].raw == 2000.0  # everything back to the EDS defaults
     assert rig.master.sdo[0x605A].raw == 2
     assert rig.node.drive.sm.state == State.NOT_READY_TO_SWITCH_ON
     rig.run(ticks=1)

@@ -150,9 +150,9 @@ def objects() -> list[Obj]:
     add(var(0x2314, "Inertia control word", U16, "ro", "0", pdo=True))
     add(var(0x2315, "Current inertia segment", U16, "ro", "0", pdo=True))
     add(group(0x2400, "Servo gains", "record", {
-        1: Var("Position gain Kp (Nm per unit)", REAL32, "rw", "400.0"),
-        2: Var("Velocity gain Kd (Nm s per unit)", REAL32, "rw", "40.0"),
-        3: Var("Integral gain Ki (Nm per unit s)", REAL32, "rw", "2000.0"),
+        1: Var("Position gain Kp (Nm per unit)", REAL32, "rw", "2000.0"),
+        2: Var("Velocity gain Kd (Nm s per unit)", REAL32, "rw", "60.0"),
+        3: Var("Integral gain Ki (Nm per unit s)", REAL32, "rw", "20000.0"),
         4: Var("Integral torque limit (Nm)", REAL32, "rw", "10.0"),
     }))
     add(group(0x2500, "Warning tracks", "record", {
