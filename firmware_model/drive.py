@@ -19,8 +19,8 @@ from enum import IntFlag
 
 from firmware_model.brake import Brake
 from firmware_model.cia402 import (
-    CW_HALT,
     BRAKE_RELEASED_STATES,
+    CW_HALT,
     OptionCodes,
     PowerStateMachine,
     State,
@@ -60,7 +60,7 @@ class JointStatus(IntFlag):
     STOPPED = 0x10
 
 
-class DriveRefusal(Exception):
+class DriveRefusalError(Exception):
     """A request the drive cannot take in its present state (SDO abort 0x08000022)."""
 
 
@@ -192,34 +192,33 @@ class Drive:
         """0x2300 written: bit 0 start (on the next SYNC), bit 1 stop, bit 2 clear tables."""
         if value & SEG_CLEAR:
             if self.follower is not None or self.segment_armed:
-                raise DriveRefusal("cannot clear tables while a segment move is running")
+                raise DriveRefusalError("cannot clear tables while a segment move is running")
             self.location_table = ()
             self.inertia_table = ()
-        if value & SEG_STOP:
-            if self.follower is not None or self.segment_armed:
-                self.segment_armed = False
-                self._stop_segments(JointStatus.STOPPED)
+        if value & SEG_STOP and (self.follower is not None or self.segment_armed):
+            self.segment_armed = False
+            self._stop_segments(JointStatus.STOPPED)
         if value & SEG_START:
             if self.sm.state != State.OPERATION_ENABLED or self.sm.pending is not None:
-                raise DriveRefusal("segment start needs Operation enabled")
+                raise DriveRefusalError("segment start needs Operation enabled")
             if self.mode != MODE_SEGMENT_TABLE:
-                raise DriveRefusal("segment start needs the segment-table mode (-1)")
+                raise DriveRefusalError("segment start needs the segment-table mode (-1)")
             if not self.location_table:
-                raise DriveRefusal("no location table loaded")
+                raise DriveRefusalError("no location table loaded")
             if self.follower is not None or self.segment_armed:
-                raise DriveRefusal("a segment move is already running")
+                raise DriveRefusalError("a segment move is already running")
             self.segment_armed = True
             self.parked = False  # release the brake now; the move starts on the SYNC after
             self.joint_status = JointStatus(0)
 
     def load_location_table(self, table: tuple[LocationSegment, ...]) -> None:
         if self.follower is not None or self.segment_armed:
-            raise DriveRefusal("cannot replace a table while a segment move is running")
+            raise DriveRefusalError("cannot replace a table while a segment move is running")
         self.location_table = table
 
     def load_inertia_table(self, table: tuple[InertiaSegment, ...]) -> None:
         if self.follower is not None or self.segment_armed:
-            raise DriveRefusal("cannot replace a table while a segment move is running")
+            raise DriveRefusalError("cannot replace a table while a segment move is running")
         self.inertia_table = table
 
     def raise_fault(self, code: int) -> None:
@@ -383,11 +382,12 @@ class Drive:
                 self.error_code = 0
                 if self.fault_reset_hook is not None:
                     self.fault_reset_hook()
-        if self.follower is not None or self.segment_armed:
-            if self.sm.state not in BRAKE_RELEASED_STATES or (
-                    self.sm.pending is not None and not self.segment_stopping):
-                self.segment_armed = False
-                self._stop_segments(JointStatus.STOPPED)
+        moving = self.follower is not None or self.segment_armed
+        leaving = self.sm.state not in BRAKE_RELEASED_STATES or (
+            self.sm.pending is not None and not self.segment_stopping)
+        if moving and leaving:
+            self.segment_armed = False
+            self._stop_segments(JointStatus.STOPPED)
 
     def _switch_mode(self) -> None:
         if self.follower is not None or self.segment_armed:
@@ -418,9 +418,7 @@ class Drive:
             done = True
         standstill = abs(self.velocity) <= prm.standstill_velocity
         timed_out = self.now_us - self._stop_started_us >= prm.stop_timeout_us
-        if done and (standstill or timed_out):
-            return True
-        return False
+        return bool(done and (standstill or timed_out))
 
     def _mode_demand(self, p: float, v: float) -> tuple[float, bool]:
         """Demand for the active mode; returns (torque feed-forward, servo on)."""

@@ -23,11 +23,10 @@ import canopen
 from canopen.sdo import SdoAbortedError
 
 from firmware_model.cia402 import BRAKE_RELEASED_STATES, OptionCodes
-from firmware_model.drive import SUPPORTED_MODES, Drive, DriveParams, DriveRefusal
+from firmware_model.drive import SUPPORTED_MODES, Drive, DriveParams, DriveRefusalError
 from firmware_model.emcy import ERR_COMMUNICATION, ERR_GENERIC, EmcyProducer
 from firmware_model.nmt import (
     EMCY_STATES,
-    NMT_RESET_COMMUNICATION,
     NMT_RESET_NODE,
     SDO_STATES,
     SYNC_STATES,
@@ -347,7 +346,7 @@ class ServoNode:
                     fn(v)
                 except TableError as exc:
                     raise SdoAbortedError(exc.abort_code) from None
-                except DriveRefusal:
+                except DriveRefusalError:
                     raise SdoAbortedError(ABORT_STATE) from None
             return handler
 

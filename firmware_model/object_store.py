@@ -71,8 +71,8 @@ class DriveSdoServer(SdoServer):
         if len(data) != 8:
             return  # CiA 301: SDO frames have DLC 8; anything else is not an SDO request
         ccs = data[0] & 0xE0
-        if ccs == REQUEST_SEGMENT_DOWNLOAD and self._active != "download" \
-                or ccs == REQUEST_SEGMENT_UPLOAD and self._active != "upload":
+        if (ccs == REQUEST_SEGMENT_DOWNLOAD and self._active != "download") \
+                or (ccs == REQUEST_SEGMENT_UPLOAD and self._active != "upload"):
             self.abort(ABORT_COMMAND)  # a segment outside any transfer
             return
         if ccs == REQUEST_DOWNLOAD:

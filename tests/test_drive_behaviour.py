@@ -9,9 +9,11 @@ import struct
 import canopen
 import pytest
 
+from firmware_model import DEFAULT_EDS
 from firmware_model.brake import BrakeState
 from firmware_model.cia402 import State
 from firmware_model.drive import JointStatus
+from firmware_model.node import ServoNode
 from firmware_model.segments import (
     InertiaControl,
     InertiaSegment,
@@ -19,7 +21,6 @@ from firmware_model.segments import (
     encode_inertia_table,
     encode_location_table,
 )
-from firmware_model.node import ServoNode
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
 from tests.conftest import NODE_ID, make_rig
@@ -299,9 +300,7 @@ def test_all_joints_of_a_device_start_on_the_same_sync():
     joints = [RigidJoint(), RigidJoint()]
     nodes = [ServoNode(3, joints[0]), ServoNode(4, joints[1])]
     link = VirtualLink(nodes, lambda dt: [j.step(dt) for j in joints])
-    masters = [canopen.RemoteNode(n.id, str(nodes[0].od.device_information and
-                                                 __import__("firmware_model").DEFAULT_EDS))
-               for n in nodes]
+    masters = [canopen.RemoteNode(n.id, str(DEFAULT_EDS)) for n in nodes]
     for m in masters:
         link.network.add_node(m)
     link.power_on()

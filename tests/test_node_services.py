@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import struct
 
 import canopen
@@ -24,7 +25,7 @@ def mark(rig) -> int:
 
 
 def test_boot_up_then_switch_on_disabled_by_itself(rig):
-    t, can_id, data = rig.link.frames[0]
+    _t, can_id, data = rig.link.frames[0]
     assert (can_id, data) == (0x700 + NODE_ID, b"\x00")
     assert rig.node.nmt.state == 0x7F
     assert rig.master.sdo[0x6041].raw & 0x4F == 0x40  # no controlword was needed
@@ -40,7 +41,7 @@ def test_pdos_only_in_operational(rig):
     rig.run(0.05, sync_period_us=10_000)
     tpdos = sent(rig, 0x180 + NODE_ID, m)
     assert len(tpdos) == 5
-    sw, pos, mode = struct.unpack("<HiB", tpdos[-1][:7])
+    sw, _pos, _mode = struct.unpack("<HiB", tpdos[-1][:7])
     assert sw & 0x4F == 0x40 and sw & 0x0200  # remote bit once operational
     rig.link.deliver(0x000, bytes([0x02, 0]))  # stop (broadcast)
     m = mark(rig)
@@ -76,7 +77,7 @@ def test_heartbeat_producer(rig):
     rig.run(1.0)
     beats = [(t, d) for t, c, d in rig.link.frames[m:] if c == 0x700 + NODE_ID]
     assert len(beats) == 10 and all(d == b"\x7f" for _, d in beats)
-    assert {b[0] - a[0] for a, b in zip(beats, beats[1:], strict=False)} == {100_000}
+    assert {b[0] - a[0] for a, b in itertools.pairwise(beats)} == {100_000}
 
 
 def test_lost_master_heartbeat_faults_the_drive_per_0x6007(rig):
@@ -152,7 +153,7 @@ def test_tpdo_every_nth_sync_and_event_driven_with_inhibit_and_timer(rig):
     rig.run(0.3, sync_period_us=10_000)
     assert len(sent(rig, 0x280 + NODE_ID, m)) == 10  # 30 SYNCs, every 3rd
     ev = [t for t, c, d in rig.link.frames[m:] if c == 0x480 + NODE_ID]
-    assert len(ev) == 6 and {b - a for a, b in zip(ev, ev[1:], strict=False)} == {50_000}
+    assert len(ev) == 6 and {b - a for a, b in itertools.pairwise(ev)} == {50_000}
     m = mark(rig)
     rig.cw(0x06)  # statusword changes: sent at once (inhibit time has passed)
     rig.cw(0x07)  # changes again within 10 ms: held back by the inhibit time

@@ -1,0 +1,20 @@
+from hypothesis import given
+from hypothesis import strategies as st
+
+from sim_bridge.can_timing import frame_bits
+
+
+def test_known_frame_lengths():
+    # Unstuffed minimum of a standard frame with n data bytes is 47 + 8n bits (incl. 3 IFS).
+    assert frame_bits(0x7FF, b"") >= 47
+    # All-zero payload forces the most stuffing in the data field.
+    assert frame_bits(0x000, bytes(8)) > frame_bits(0x555, bytes([0x55] * 8))
+
+
+@given(st.integers(0, 0x7FF), st.binary(max_size=8))
+def test_length_bounds(can_id, data):
+    n = len(data)
+    bits = frame_bits(can_id, data)
+    unstuffed = 47 + 8 * n
+    stuffable = 34 + 8 * n  # SOF..CRC
+    assert unstuffed <= bits <= unstuffed + (stuffable - 1) // 4

@@ -1,0 +1,31 @@
+"""The main job runs, and in virtual time its candump log is byte-identical run to run and
+readable by python-can's candump reader."""
+
+from pathlib import Path
+
+import can
+import pytest
+
+from sim_bridge.demo import main
+
+
+def test_demo_twice_gives_identical_candump_logs(tmp_path: Path, capsys):
+    a, b = tmp_path / "a.log", tmp_path / "b.log"
+    assert main(["--candump", str(a)]) == 0
+    assert main(["--candump", str(b)]) == 0
+    assert a.read_bytes() == b.read_bytes()
+    out = capsys.readouterr().out
+    assert "TERMINATED" in out and "brake applied" in out
+    msgs = list(can.CanutilsLogReader(str(a)))
+    assert len(msgs) == len(a.read_text().splitlines()) > 1000
+    assert msgs[0].arbitration_id == 0x701 and bytes(msgs[0].data) == b"\x00"
+    stamps = [m.timestamp for m in msgs]
+    assert stamps == sorted(stamps)
+
+
+def test_demo_refuses_bad_arguments_with_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--gravity", "nan"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "gravity" in err
