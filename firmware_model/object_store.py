@@ -207,7 +207,6 @@ class ObjectStore(canopen.LocalNode):
                 [0] if isinstance(obj, ODVariable) else [s for s in obj.subindices])
             for s in subs:
                 try:
-                    value = self.value(index, s)
-                except SdoAbortedError:
-                    continue
-                self._handlers[(index, subindex)](s, value)
+                    self._handlers[(index, subindex)](s, self.value(index, s))
+                except SdoAbortedError as exc:  # a restored value the drive cannot take now
+                    logger.warning("restoring 0x%04X:%02X refused: %s", index, s, exc)

@@ -320,3 +320,56 @@ def test_all_joints_of_a_device_start_on_the_same_sync():
     assert all(n.drive.joint_status & JointStatus.RUNNING for n in nodes)
     link.run(0.2)
     assert nodes[0].drive.follower.loc_elapsed_us == nodes[1].drive.follower.loc_elapsed_us
+
+
+def test_enable_operation_clears_internal_set_points():
+    rig = make_rig()
+    rig.enable(mode=1)
+    _pp_move(rig, 1.5)
+    rig.run(0.4)
+    rig.cw(0x07)  # disable operation mid-move
+    rig.run(1.0)
+    assert rig.drive.sm.state == State.SWITCHED_ON
+    q = rig.joint.q
+    rig.cw(0x0F)  # transition 4: the old set point must not be resumed
+    rig.run(1.0)
+    assert rig.joint.q == pytest.approx(q, abs=2e-3)
+
+
+def test_segment_progress_in_tpdo3():
+    rig = make_rig()
+    _download(rig.master, [quintic(0.0, 0.3, 200, tag=11), quintic(0.3, 0.5, 200, tag=12)])
+    rig.master.sdo[0x1802][1].raw = 0x380 + NODE_ID  # enable TPDO3 (bit 31 cleared)
+    rig.link.deliver(0x000, bytes([0x01, NODE_ID]))
+    rig.enable(mode=-1)
+    rig.master.sdo[0x2300].raw = 1
+    seen = []
+    for _ in range(100):
+        rig.link.sync()
+        rig.run(0.01)
+        status, seg, tag, _err = struct.unpack(
+            "<BHHH", [d for _, c, d in rig.link.frames if c == 0x380 + NODE_ID][-1])
+        seen.append((status, seg, tag))
+    assert (JointStatus.STARTED | JointStatus.RUNNING, 1, 11) in seen
+    assert seen[-1][0] == JointStatus.STARTED | JointStatus.TERMINATED and seen[-1][2] == 12
+
+
+@pytest.mark.parametrize("code", [0, 1])
+def test_shutdown_option_code(code):
+    rig = make_rig()
+    rig.master.sdo[0x605B].raw = code
+    rig.enable(mode=1)
+    _pp_move(rig, 2.0)
+    rig.run(0.6)
+    v0 = rig.joint.qd
+    rig.cw(0x06)  # shutdown from Operation enabled: transition 8
+    rig.run(ticks=5)
+    if code == 0:  # disable drive function at once: no torque, the brake closes
+        assert rig.drive.torque == 0.0
+    else:  # slow down on the profile deceleration (2 rad/s^2) first, still enabled
+        rig.run(0.2)
+        assert rig.drive.sm.state == State.OPERATION_ENABLED and rig.drive.brake.is_open
+        assert rig.joint.qd == pytest.approx(v0 - 2.0 * 0.205, abs=0.1)
+    rig.run(1.5)
+    assert rig.drive.sm.state == State.READY_TO_SWITCH_ON and rig.drive.brake.is_closed
+    assert v0 > 0.5

@@ -125,8 +125,25 @@ def test_base_node_402_over_sdo(session):
     assert m.state == "SWITCHED ON"
     m.state = "SWITCH ON DISABLED"
     assert m.state == "SWITCH ON DISABLED"
+    m.state = "OPERATION ENABLED"
+    m.state = "QUICK STOP ACTIVE"
+    assert m.state == "QUICK STOP ACTIVE"
+    deadline = time.monotonic() + 2.0
+    while m.state != "SWITCH ON DISABLED" and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert m.state == "SWITCH ON DISABLED"
+    m.sdo[0x2700].raw = 0x5530
+    deadline = time.monotonic() + 2.0
+    while m.state != "FAULT" and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert m.state == "FAULT"
+    m.sdo[0x2700].raw = 0
+    m.reset_from_fault()
+    assert m.state == "OPERATION ENABLED"
     frames = session.frames()
-    assert controlwords(frames, sdo=True) == [0x06, 0x07, 0x0F, 0x07, 0x00]
+    assert controlwords(frames, sdo=True) == [0x06, 0x07, 0x0F, 0x07, 0x00,
+                                              0x06, 0x07, 0x0F, 0x02, 0x00, 0x80,
+                                              0x06, 0x07, 0x0F]
     modes = [f for f in frames if f.arbitration_id == 0x600 + NODE_ID
              and bytes(f.data)[1:3] == b"\x60\x60" and f.data[0] & 0xE0 == 0x20]
     assert len(modes) == 1
