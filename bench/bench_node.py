@@ -20,9 +20,7 @@ import statistics
 import struct
 import time
 
-import canopen
-
-from firmware_model import DEFAULT_EDS, ServoNode
+from firmware_model import ServoNode
 from firmware_model.segments import LocationSegment, encode_location_table
 from sim_bridge.can_timing import frame_bits, payload_minimum_frames
 from sim_bridge.rigid_joint import RigidJoint
@@ -79,8 +77,7 @@ def bench_download(segments: int) -> dict:
     joint = RigidJoint()
     node = ServoNode(NODE, joint)
     link = VirtualLink([node], joint.step)
-    master = canopen.RemoteNode(NODE, str(DEFAULT_EDS))
-    link.network.add_node(master)
+    master = link.add_master(NODE)
     link.power_on()
     table = encode_location_table(
         [LocationSegment((0.0, 0.0, 0.0, 0.0, 0.01 * i, 0.001 * i), 100, i) for i in

@@ -66,6 +66,14 @@ class LocationSegment:
     duration_ms: int
     then_tag: int = 0
 
+    @classmethod
+    def rest_to_rest(cls, p0: float, p1: float, duration_ms: int,
+                     then_tag: int = 0) -> LocationSegment:
+        """The quintic from p0 to p1 with zero velocity and acceleration at both ends:
+        p0 + (p1 - p0)(10 s^3 - 15 s^4 + 6 s^5)."""
+        d = p1 - p0
+        return cls((6 * d, -15 * d, 10 * d, 0.0, 0.0, p0), duration_ms, then_tag)
+
     def position(self, s: float) -> float:
         a5, a4, a3, a2, a1, a0 = self.coefficients
         return ((((a5 * s + a4) * s + a3) * s + a2) * s + a1) * s + a0

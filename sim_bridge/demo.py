@@ -17,9 +17,7 @@ import math
 import struct
 import sys
 
-import canopen
-
-from firmware_model import DEFAULT_EDS, ServoNode
+from firmware_model import ServoNode
 from firmware_model.cia402 import state_from_statusword
 from firmware_model.drive import JointStatus
 from firmware_model.segments import (
@@ -36,17 +34,11 @@ NODE_ID = 1
 SYNC_US = 10_000
 
 
-def quintic(p0: float, p1: float, ms: int, tag: int) -> LocationSegment:
-    d = p1 - p0
-    return LocationSegment((6 * d, -15 * d, 10 * d, 0.0, 0.0, p0), ms, tag)
-
-
 def run(gravity: float, candump: str | None) -> int:
     joint = RigidJoint(inertia=0.5, damping=0.5, gravity_torque=gravity)
     node = ServoNode(NODE_ID, joint)
     link = VirtualLink([node], joint.step)
-    master = canopen.RemoteNode(NODE_ID, str(DEFAULT_EDS))
-    link.network.add_node(master)
+    master = link.add_master(NODE_ID)
     link.power_on()
     link.run(ticks=1)
     print(f"node {NODE_ID}: boot-up seen, NMT pre-operational, "
@@ -54,7 +46,7 @@ def run(gravity: float, candump: str | None) -> int:
 
     vias = [0.0, 0.6, 1.1, 0.4]
     durations = [600, 500, 700]
-    table = [quintic(a, b, ms, tag) for tag, (a, b, ms) in
+    table = [LocationSegment.rest_to_rest(a, b, ms, tag) for tag, (a, b, ms) in
              enumerate(zip(vias, vias[1:], durations, strict=False), 1)]
     inertia = [InertiaSegment(0.0, joint.inertia, gravity * (math.sin(b) - math.sin(a)),
                               gravity * math.sin(a), ms, InertiaControl.DRIVE)

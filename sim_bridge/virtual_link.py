@@ -19,7 +19,7 @@ from pathlib import Path
 
 import canopen
 
-from firmware_model.node import ServoNode
+from firmware_model.node import DEFAULT_EDS, ServoNode
 
 
 class _DirectNetwork(canopen.Network):
@@ -48,6 +48,12 @@ class VirtualLink:
         self.network = _DirectNetwork(self)
         for node in self.nodes:
             node.transmit = self._transmitter(node)
+
+    def add_master(self, node_id: int, eds: str | Path = DEFAULT_EDS) -> canopen.RemoteNode:
+        """A canopen master-side node (SDO client, PDO maps) for ``node_id`` on this link."""
+        remote = canopen.RemoteNode(node_id, str(eds))
+        self.network.add_node(remote)
+        return remote
 
     def power_on(self) -> None:
         for node in self.nodes:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import canopen
 import pytest
 
-from firmware_model import DEFAULT_EDS, ServoNode
+from firmware_model import ServoNode
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
 
@@ -52,8 +52,7 @@ def make_rig(gravity: float = 0.0, node_id: int = NODE_ID, **joint_kw) -> Rig:
     joint = RigidJoint(gravity_torque=gravity, **joint_kw)
     node = ServoNode(node_id, joint)
     link = VirtualLink([node], joint.step)
-    master = canopen.RemoteNode(node_id, str(DEFAULT_EDS))
-    link.network.add_node(master)
+    master = link.add_master(node_id)
     link.power_on()
     link.run(ticks=1)
     return Rig(node, joint, link, master)

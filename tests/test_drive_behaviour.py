@@ -9,7 +9,6 @@ import struct
 import canopen
 import pytest
 
-from firmware_model import DEFAULT_EDS
 from firmware_model.brake import BrakeState
 from firmware_model.cia402 import State
 from firmware_model.drive import JointStatus
@@ -28,9 +27,7 @@ from tests.conftest import NODE_ID, make_rig
 CPU = 1e6  # counts per rad (EDS default)
 
 
-def quintic(p0: float, p1: float, ms: int, tag: int = 0) -> LocationSegment:
-    d = p1 - p0
-    return LocationSegment((6 * d, -15 * d, 10 * d, 0.0, 0.0, p0), ms, tag)
+quintic = LocationSegment.rest_to_rest
 
 
 def test_brake_release_delay_holds_set_points_back():
@@ -225,8 +222,8 @@ def _download(master, location, inertia=()):
 
 def test_segment_table_move_ends_at_target_terminated_with_brake_closed():
     rig = make_rig(gravity=5.0)
-    table = [quintic(0.0, 0.4, 400, tag=1), quintic(0.4, 0.9, 500, tag=2),
-             quintic(0.9, 0.7, 300, tag=3)]
+    table = [quintic(0.0, 0.4, 400, then_tag=1), quintic(0.4, 0.9, 500, then_tag=2),
+             quintic(0.9, 0.7, 300, then_tag=3)]
     inertia = [InertiaSegment(0.0, 0.5, 5 * (math.sin(0.9) - 0), 0.0, 900, InertiaControl.DRIVE),
                InertiaSegment(0.0, 0.5, 5 * math.sin(0.7) - 5 * math.sin(0.9), 5 * math.sin(0.9),
                               300, InertiaControl.DRIVE)]
@@ -300,9 +297,7 @@ def test_all_joints_of_a_device_start_on_the_same_sync():
     joints = [RigidJoint(), RigidJoint()]
     nodes = [ServoNode(3, joints[0]), ServoNode(4, joints[1])]
     link = VirtualLink(nodes, lambda dt: [j.step(dt) for j in joints])
-    masters = [canopen.RemoteNode(n.id, str(DEFAULT_EDS)) for n in nodes]
-    for m in masters:
-        link.network.add_node(m)
+    masters = [link.add_master(n.id) for n in nodes]
     link.power_on()
     link.run(ticks=1)
     for m in masters:
@@ -338,7 +333,8 @@ def test_enable_operation_clears_internal_set_points():
 
 def test_segment_progress_in_tpdo3():
     rig = make_rig()
-    _download(rig.master, [quintic(0.0, 0.3, 200, tag=11), quintic(0.3, 0.5, 200, tag=12)])
+    _download(rig.master, [quintic(0.0, 0.3, 200, then_tag=11),
+                           quintic(0.3, 0.5, 200, then_tag=12)])
     rig.master.sdo[0x1802][1].raw = 0x380 + NODE_ID  # enable TPDO3 (bit 31 cleared)
     rig.link.deliver(0x000, bytes([0x01, NODE_ID]))
     rig.enable(mode=-1)

@@ -21,11 +21,7 @@ from firmware_model.segments import (
     encode_location_table,
 )
 
-
-def quintic(p0: float, p1: float, ms: int, tag: int = 0) -> LocationSegment:
-    """Rest-to-rest quintic on s in [0, 1]: p0 + (p1-p0)(10 s^3 - 15 s^4 + 6 s^5)."""
-    d = p1 - p0
-    return LocationSegment((6 * d, -15 * d, 10 * d, 0.0, 0.0, p0), ms, tag)
+quintic = LocationSegment.rest_to_rest
 
 
 finite32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
@@ -73,7 +69,7 @@ def test_inertia_control_word_needs_exactly_one_mode(ctl, ok):
 
 
 def test_follower_ends_exactly_after_the_sum_of_durations_and_reports_then_tags():
-    f = SegmentFollower([quintic(0, 1, 300, tag=7), quintic(1, -0.5, 200, tag=9)], [])
+    f = SegmentFollower([quintic(0, 1, 300, then_tag=7), quintic(1, -0.5, 200, then_tag=9)], [])
     ticks = 0
     reached = []
     while not f.finished:

@@ -81,56 +81,32 @@ def objects() -> list[Obj]:
         3: Var("Revision number", U32, "ro", "0x00010000"),
         4: Var("Serial number", U32, "ro", "$NODEID+0x4C000000"),
     }))
-    rpdo_defaults = {
-        0: ("$NODEID+0x200", "0xFF"),
-        1: ("$NODEID+0x300", "0x01"),
-        2: ("$NODEID+0x80000400", "0xFF"),
-        3: ("$NODEID+0x80000500", "0xFF"),
-    }
-    for n, (cob, ttype) in rpdo_defaults.items():
-        add(group(0x1400 + n, f"RPDO{n + 1} communication parameter", "record", {
-            1: Var("COB-ID used by RPDO", U32, "rw", cob),
-            2: Var("Transmission type", U8, "rw", ttype),
-        }))
-    rpdo_maps = {
-        0: ["0x60400010", "0x60600008"],
-        1: ["0x607A0020", "0x60B20010"],
-        2: ["0x23000010"],
-        3: [],
-    }
-    for n, entries in rpdo_maps.items():
-        subs = {i: Var(f"Mapped object {i}", U32, "rw", "0") for i in range(1, 9)}
-        for i, e in enumerate(entries, 1):
-            subs[i].default = e
-        obj = group(0x1600 + n, f"RPDO{n + 1} mapping parameter", "record", subs)
-        obj.subs[0] = Var("Number of mapped objects", U8, "rw", str(len(entries)))
-        add(obj)
-    tpdo_defaults = {
-        0: ("$NODEID+0x180", "0x01"),
-        1: ("$NODEID+0x80000280", "0x01"),
-        2: ("$NODEID+0x80000380", "0x01"),
-        3: ("$NODEID+0x80000480", "0xFF"),
-    }
-    for n, (cob, ttype) in tpdo_defaults.items():
-        add(group(0x1800 + n, f"TPDO{n + 1} communication parameter", "record", {
-            1: Var("COB-ID used by TPDO", U32, "rw", cob),
-            2: Var("Transmission type", U8, "rw", ttype),
-            3: Var("Inhibit time", U16, "rw", "0"),
-            5: Var("Event timer", U16, "rw", "0"),
-        }))
-    tpdo_maps = {
-        0: ["0x60410010", "0x60640020", "0x60610008"],
-        1: ["0x606C0020", "0x60770010"],
-        2: ["0x23100008", "0x23110010", "0x23120010", "0x603F0010"],
-        3: [],
-    }
-    for n, entries in tpdo_maps.items():
-        subs = {i: Var(f"Mapped object {i}", U32, "rw", "0") for i in range(1, 9)}
-        for i, e in enumerate(entries, 1):
-            subs[i].default = e
-        obj = group(0x1A00 + n, f"TPDO{n + 1} mapping parameter", "record", subs)
-        obj.subs[0] = Var("Number of mapped objects", U8, "rw", str(len(entries)))
-        add(obj)
+    # Default PDOs: (COB-ID, transmission type, mapped entries) per PDO number.
+    rpdos = [("$NODEID+0x200", "0xFF", ["0x60400010", "0x60600008"]),
+             ("$NODEID+0x300", "0x01", ["0x607A0020", "0x60B20010"]),
+             ("$NODEID+0x80000400", "0xFF", ["0x23000010"]),
+             ("$NODEID+0x80000500", "0xFF", [])]
+    tpdos = [("$NODEID+0x180", "0x01", ["0x60410010", "0x60640020", "0x60610008"]),
+             ("$NODEID+0x80000280", "0x01", ["0x606C0020", "0x60770010"]),
+             ("$NODEID+0x80000380", "0x01",
+              ["0x23100008", "0x23110010", "0x23120010", "0x603F0010"]),
+             ("$NODEID+0x80000480", "0xFF", [])]
+    for kind, comm_base, defaults in (("RPDO", 0x1400, rpdos), ("TPDO", 0x1800, tpdos)):
+        for n, (cob, ttype, _) in enumerate(defaults):
+            subs = {1: Var(f"COB-ID used by {kind}", U32, "rw", cob),
+                    2: Var("Transmission type", U8, "rw", ttype)}
+            if kind == "TPDO":
+                subs[3] = Var("Inhibit time", U16, "rw", "0")
+                subs[5] = Var("Event timer", U16, "rw", "0")
+            add(group(comm_base + n, f"{kind}{n + 1} communication parameter", "record", subs))
+    for kind, map_base, defaults in (("RPDO", 0x1600, rpdos), ("TPDO", 0x1A00, tpdos)):
+        for n, (_, _, entries) in enumerate(defaults):
+            subs = {i: Var(f"Mapped object {i}", U32, "rw", "0") for i in range(1, 9)}
+            for i, e in enumerate(entries, 1):
+                subs[i].default = e
+            obj = group(map_base + n, f"{kind}{n + 1} mapping parameter", "record", subs)
+            obj.subs[0] = Var("Number of mapped objects", U8, "rw", str(len(entries)))
+            add(obj)
 
     # ---- manufacturer-specific: hal-hil drive objects ----------------------------------------
     add(var(0x2000, "Segment table capacity", U16, "ro", "64"))
