@@ -277,8 +277,15 @@ class PowerStateMachine:
         self.transitions.append(number)
 
     def _leave_released(self, number: int, target: State, ramp: StopRamp) -> None:
-        """Start a transition out of a brake-released state (completes in update())."""
-        self.pending = PendingTransition(number, target, ramp)
+        """Start a transition out of a brake-released state (completes in update()).
+
+        A transition already under way keeps its brake closing (a repeated or changed command
+        must not open the brake again or restart its delay); one without a ramp starts closing
+        the brake at once.
+        """
+        p = self.pending
+        braking = (p is not None and p.braking) or ramp in (StopRamp.NONE, StopRamp.HOLD)
+        self.pending = PendingTransition(number, target, ramp, braking)
 
     def _apply(self, cmd: Command, fault_persists: bool) -> None:
         s = self.state
@@ -313,16 +320,23 @@ class PowerStateMachine:
             if cmd is Command.QUICK_STOP:
                 self.pending = None
                 self._enter(11, State.QUICK_STOP_ACTIVE)
+            elif p is not None and p.number == 9:
+                return  # disable voltage is under way; only quick stop overrides it
             elif cmd is Command.DISABLE_VOLTAGE:
                 self._leave_released(9, State.SWITCH_ON_DISABLED, StopRamp.HOLD)
             elif cmd is Command.ENABLE_OPERATION:
-                self.pending = None  # a pending 5 or 8 is cancelled: stay enabled
-            elif p is not None and p.number == 9:
-                return  # disable voltage is under way; only quick stop overrides it
+                if p is not None and not p.braking:
+                    self.pending = None  # a pending 5 or 8 still ramping is cancelled
+            elif p is not None and p.number in (5, 8) and p.braking:
+                return  # the brake is closing: let the transition finish
             elif cmd is Command.SWITCH_ON:
+                if p is not None and p.number == 5:
+                    return  # the same command again: already under way
                 ramp = StopRamp.SLOW_DOWN if self.options.disable_operation else StopRamp.NONE
                 self._leave_released(5, State.SWITCHED_ON, ramp)
             elif cmd is Command.SHUTDOWN:
+                if p is not None and p.number == 8:
+                    return
                 ramp = StopRamp.SLOW_DOWN if self.options.shutdown else StopRamp.NONE
                 self._leave_released(8, State.READY_TO_SWITCH_ON, ramp)
         elif s == State.QUICK_STOP_ACTIVE:

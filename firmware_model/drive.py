@@ -45,6 +45,10 @@ SUPPORTED_MODES = frozenset({MODE_NONE, MODE_PROFILE_POSITION, MODE_CSP, MODE_SE
 
 EMCY_FOLLOWING_ERROR = 0x8611
 
+# 0x605D halt option code -> ramp (1 slow down, 2 quick stop, 3 current, 4 voltage limit)
+HALT_RAMPS = {1: StopRamp.SLOW_DOWN, 2: StopRamp.QUICK_STOP, 3: StopRamp.CURRENT_LIMIT,
+              4: StopRamp.VOLTAGE_LIMIT}
+
 SEG_START = 0x0001
 SEG_STOP = 0x0002
 SEG_CLEAR = 0x0004
@@ -189,15 +193,17 @@ class Drive:
             self._start_segments()
 
     def segment_control(self, value: int) -> None:
-        """0x2300 written: bit 0 start (on the next SYNC), bit 1 stop, bit 2 clear tables."""
-        if value & SEG_CLEAR:
-            if self.follower is not None or self.segment_armed:
-                raise DriveRefusalError("cannot clear tables while a segment move is running")
-            self.location_table = ()
-            self.inertia_table = ()
-        if value & SEG_STOP and (self.follower is not None or self.segment_armed):
-            self.segment_armed = False
-            self._stop_segments(JointStatus.STOPPED)
+        """0x2300 written: bit 0 start (on the next SYNC), bit 1 stop, bit 2 clear tables.
+
+        The whole word is checked before any of it acts, so a refused word changes nothing.
+        """
+        busy = self.follower is not None or self.segment_armed
+        if value & ~(SEG_START | SEG_STOP | SEG_CLEAR):
+            raise ValueError(f"segment control 0x{value:04X} has undefined bits")
+        if value & SEG_START and value & (SEG_STOP | SEG_CLEAR):
+            raise ValueError("segment control: start cannot be combined with stop or clear")
+        if value & SEG_CLEAR and busy and not value & SEG_STOP:
+            raise DriveRefusalError("cannot clear tables while a segment move is running")
         if value & SEG_START:
             if self.sm.state != State.OPERATION_ENABLED or self.sm.pending is not None:
                 raise DriveRefusalError("segment start needs Operation enabled")
@@ -205,8 +211,15 @@ class Drive:
                 raise DriveRefusalError("segment start needs the segment-table mode (-1)")
             if not self.location_table:
                 raise DriveRefusalError("no location table loaded")
-            if self.follower is not None or self.segment_armed:
+            if busy:
                 raise DriveRefusalError("a segment move is already running")
+        if value & SEG_STOP and busy:
+            self.segment_armed = False
+            self._stop_segments(JointStatus.STOPPED)
+        if value & SEG_CLEAR:
+            self.location_table = ()
+            self.inertia_table = ()
+        if value & SEG_START:
             self.segment_armed = True
             self.parked = False  # release the brake now; the move starts on the SYNC after
             self.joint_status = JointStatus(0)
@@ -246,6 +259,10 @@ class Drive:
             self.sm.controlword(0x0002)
             self._after_transitions()
 
+    @property
+    def faulted(self) -> bool:
+        return self.sm.state in (State.FAULT_REACTION_ACTIVE, State.FAULT)
+
     # ---- the servo tick -------------------------------------------------------------------------
     def step(self) -> None:
         dt, dt_us, prm = self.dt, self.dt_us, self.params
@@ -275,7 +292,7 @@ class Drive:
         else:
             ramp = sm.stop_ramp
             if ramp is not None:
-                stopped = self._follow_stop_ramp(ramp, prm.quick_stop_deceleration)
+                stopped = self._follow_stop_ramp(ramp)
             elif self.parked or not self.brake.is_open:
                 # Brake releasing (hold where we are; set points are not followed yet), or
                 # closing/closed after a segment move ended (hold until it has closed).
@@ -285,12 +302,14 @@ class Drive:
                 if self.parked and self.brake.is_closed:
                     servo_on = False
             elif self.halted:
-                decel = (prm.profile_deceleration if prm.halt_option == 1
-                         else prm.quick_stop_deceleration)
-                ramp = StopRamp.SLOW_DOWN if prm.halt_option in (1, 2) else StopRamp.CURRENT_LIMIT
-                stopped = self._follow_stop_ramp(ramp, decel)
-                if self.follower is not None and not self.segment_stopping:
-                    self._stop_segments(JointStatus.STOPPED)
+                stopped = self._follow_stop_ramp(HALT_RAMPS[prm.halt_option])
+                if self.follower is not None:
+                    if not self.segment_stopping:
+                        self._stop_segments(JointStatus.STOPPED)
+                    if stopped:  # the halted move is over: park as after any stop
+                        self.follower = None
+                        self.segment_stopping = False
+                        self._park()
             else:
                 self.hold_position = None
                 tau_ff, servo_on = self._mode_demand(p, v)
@@ -377,7 +396,9 @@ class Drive:
             elif t == 11 and (self.follower is not None or self.segment_armed):
                 self.segment_armed = False
                 self._stop_segments(JointStatus.STOPPED)
-            elif t == 15:
+            if t in (5, 8, 9, 11, 13):
+                self.setpoint_ack = False  # leaving Operation enabled
+            if t == 15:
                 self.fault_codes.clear()
                 self.error_code = 0
                 if self.fault_reset_hook is not None:
@@ -400,7 +421,9 @@ class Drive:
         self._csp_valid = False
         self.parked = False
 
-    def _follow_stop_ramp(self, ramp: StopRamp, decel: float) -> bool:
+    def _follow_stop_ramp(self, ramp: StopRamp) -> bool:
+        """One tick of a stop; True once the ramp has ended and the joint stands still (or the
+        stop timeout 0x2611 has run out, so that a stop can never hang a transition)."""
         prm, d = self.params, self.demand
         if self._stop_started_us is None:
             self._stop_started_us = self.now_us
@@ -410,8 +433,8 @@ class Drive:
             d.velocity = d.acceleration = 0.0
             done = True
         elif ramp in (StopRamp.SLOW_DOWN, StopRamp.QUICK_STOP):
-            if ramp is StopRamp.SLOW_DOWN:
-                decel = prm.profile_deceleration
+            decel = (prm.profile_deceleration if ramp is StopRamp.SLOW_DOWN
+                     else prm.quick_stop_deceleration)
             done = ramp_to_standstill(d, decel, self.dt)
         else:  # current / voltage limit: brake as hard as the torque limit allows
             d.position, d.velocity, d.acceleration = self.position, 0.0, 0.0
@@ -445,7 +468,8 @@ class Drive:
             f = self.follower
             if self.segment_stopping:
                 done = ramp_to_standstill(d, prm.quick_stop_deceleration, self.dt)
-                if done and abs(v) <= prm.standstill_velocity:
+                timed_out = self.now_us - self._seg_stop_since_us >= prm.stop_timeout_us
+                if (done and abs(v) <= prm.standstill_velocity) or timed_out:
                     self.segment_stopping = False
                     self.follower = None
                     self._park()
@@ -553,9 +577,11 @@ class Drive:
         """End a segment move early: STOPPED (someone stopped it) or ERROR (a fault)."""
         status = self.joint_status & ~JointStatus.RUNNING
         self.joint_status = status | why
-        if why == JointStatus.STOPPED and self._running_enabled() and self.follower is not None:
+        enabled = self.sm.state == State.OPERATION_ENABLED and self.sm.pending is None
+        if why == JointStatus.STOPPED and enabled and self.follower is not None:
             # Stop command or halt in Operation enabled: ramp down, then park the brake.
             self.segment_stopping = True
+            self._seg_stop_since_us = self.now_us
             self.demand.velocity = self.velocity
             return
         self.follower = None
@@ -587,6 +613,7 @@ class Drive:
                 self._park()
 
     _settle_since_us = 0
+    _seg_stop_since_us = 0
 
     def _park(self) -> None:
         """Motors stopped, brakes applied, resting point determined (the seed's termination)."""

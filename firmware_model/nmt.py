@@ -77,10 +77,15 @@ class HeartbeatConsumer:
                 self.times_us[node] = ms * 1000
         self.last_seen_us = {n: t for n, t in self.last_seen_us.items() if n in self.times_us}
 
-    def heard(self, node: int, now_us: int) -> None:
-        if node in self.times_us:
-            self.last_seen_us[node] = now_us
+    def heard(self, node: int, now_us: int) -> bool:
+        """A heartbeat from ``node``; True when it had been reported lost."""
+        if node not in self.times_us:
+            return False
+        self.last_seen_us[node] = now_us
+        if node in self.lost:
             self.lost.discard(node)
+            return True
+        return False
 
     def expired(self, now_us: int) -> list[int]:
         """Producers whose heartbeat has just timed out."""

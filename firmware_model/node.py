@@ -136,8 +136,8 @@ class ServoNode:
 
     def _reset(self, kind: int) -> None:
         if kind == NMT_RESET_NODE:
+            self.drive = self._new_drive()  # the application restarts before its objects
             self.store.reset(communication_only=False)
-            self.drive = self._new_drive()
             self.emcy.history.clear()
             self.emcy.register = 0
         else:
@@ -181,7 +181,8 @@ class ServoNode:
                 self.store.sdo.on_request(can_id, bytes(data), self.now_us * 1e-6)
             return
         if 0x701 <= can_id <= 0x77F:
-            self.hb_consumer.heard(can_id - 0x700, self.now_us)
+            if self.hb_consumer.heard(can_id - 0x700, self.now_us):
+                self._heartbeat_back()
             return
         self.pdo.compile()
         rpdo = self.pdo.rx_by_cob.get(can_id)
@@ -226,16 +227,24 @@ class ServoNode:
             for _node in self.hb_consumer.expired(now):
                 self._heartbeat_lost()
         self.drive.step()
-        if self.pdo.event_tpdos and self.nmt.state == NmtState.OPERATIONAL:
-            self.pdo.poll_events(now)
+        if self.nmt.state == NmtState.OPERATIONAL:
+            self.pdo.compile()  # an SDO write may have just enabled an event TPDO
+            if self.pdo.event_tpdos:
+                self.pdo.poll_events(now)
 
     def _heartbeat_lost(self) -> None:
         option = self.store.value(0x6007)
-        if option == 1:
+        if option == 1 and not self.drive.faulted:
             self.drive.raise_fault(EMCY_HEARTBEAT)  # the fault hook sends the EMCY
         else:
             self.emcy.emit(EMCY_HEARTBEAT, self.now_us, ERR_GENERIC | ERR_COMMUNICATION)
             self.drive.connection_lost(option)
+
+    def _heartbeat_back(self) -> None:
+        """A lost producer is heard again: its communication error is gone. The register
+        clears (EMCY 0x0000) unless the drive is still in a fault that a reset must clear."""
+        if not self.drive.faulted and self.emcy.register:
+            self.emcy.clear(self.now_us)
 
     # ---- frames out -----------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
@@ -348,6 +357,8 @@ class ServoNode:
                     raise SdoAbortedError(exc.abort_code) from None
                 except DriveRefusalError:
                     raise SdoAbortedError(ABORT_STATE) from None
+                except ValueError:
+                    raise SdoAbortedError(ABORT_INVALID_VALUE) from None
             return handler
 
         def simulated_fault(v: int) -> None:

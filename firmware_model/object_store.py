@@ -168,6 +168,20 @@ class ObjectStore(canopen.LocalNode):
         obj = self._find_object(index, subindex)
         self.data_store.setdefault(index, {})[subindex] = obj.encode_raw(value)
 
+    def _find_object(self, index: int, subindex: int) -> ODVariable:
+        """Like LocalNode's, but strict about sub-indices: a plain variable has only 0, and an
+        array only the sub-indices its EDS lists (canopen would invent any other)."""
+        if index not in self.object_dictionary:
+            raise SdoAbortedError(ABORT_NOT_IN_OD)
+        obj = self.object_dictionary[index]
+        if isinstance(obj, ODVariable):
+            if subindex != 0:
+                raise SdoAbortedError(ABORT_SUBINDEX)
+            return obj
+        if subindex not in obj.subindices:
+            raise SdoAbortedError(ABORT_SUBINDEX)
+        return obj.subindices[subindex]
+
     def _on_read(self, index: int, subindex: int, od: ODVariable) -> Any:
         getter = self._getters.get((index, subindex))
         return getter() if getter is not None else None

@@ -33,8 +33,7 @@ from firmware_model.object_store import (
     ObjectStore,
 )
 
-PDO_INVALID = 0x80000000
-RTR_NOT_ALLOWED = 0x40000000
+PDO_INVALID = 0x80000000  # COB-ID bit 30 (no RTR) is accepted and has no effect: no RTR here
 EXTENDED_ID = 0x20000000
 ABORT_NOT_MAPPABLE = 0x06040041
 ABORT_PDO_LENGTH = 0x06040042

@@ -168,7 +168,7 @@ def objects() -> list[Obj]:
     add(var(0x606C, "Velocity actual value", I32, "ro", "0", pdo=True))
     add(var(0x6071, "Target torque", I16, "rw", "0", pdo=True))
     add(var(0x6072, "Max torque", U16, "rw", "3000", pdo=True))
-    add(var(0x6076, "Motor rated torque (mNm)", U32, "rw", "10000"))
+    add(var(0x6076, "Motor rated torque (mNm)", U32, "rw", "10000", low="1"))
     add(var(0x6077, "Torque actual value", I16, "ro", "0", pdo=True))
     add(var(0x607A, "Target position", I32, "rw", "0", pdo=True))
     add(group(0x607D, "Software position limit", "array", {
