@@ -191,12 +191,18 @@ class PowerStateMachine:
         """A fault signal: transition 13 to Fault reaction active (unless already faulted)."""
         if self.state in (State.FAULT_REACTION_ACTIVE, State.FAULT):
             return
-        if self.state in BRAKE_RELEASED_STATES:
-            ramp = _RAMP_BY_CODE[self.options.fault_reaction]
-        else:
-            ramp = StopRamp.NONE
+        released = self.state in BRAKE_RELEASED_STATES
+        ramp = _RAMP_BY_CODE[self.options.fault_reaction] if released else StopRamp.NONE
+        # A brake already closing stays closing: the fault must not open it again.
+        braking = ramp is StopRamp.NONE or (self.pending is not None and self.pending.braking)
+        self._fra_powered = self.state in POWER_ON_STATES
         self._enter(13, State.FAULT_REACTION_ACTIVE)
-        self.pending = PendingTransition(14, State.FAULT, ramp, braking=ramp is StopRamp.NONE)
+        self.pending = PendingTransition(14, State.FAULT, ramp, braking)
+
+    def command(self, cmd: Command) -> None:
+        """Apply a command that did not come in a controlword (a local reaction such as a lost
+        heartbeat per 0x6007): the controlword edge detection is left as it is."""
+        self._apply(cmd, fault_persists=False)
 
     def update(self, stopped: bool, brake_closed: bool) -> None:
         """Take the automatic transitions (1, 12, 14) and finish pending ones.
@@ -209,9 +215,9 @@ class PowerStateMachine:
             return
         code = self.options.quick_stop
         if self.state == State.QUICK_STOP_ACTIVE and self.pending is None \
-                and not self.quick_stop_done and (stopped or code == 0):
+                and (stopped or code == 0):
             self.quick_stop_done = True
-            if code <= 4:
+            if code <= 4:  # (re-checked every tick: 0x605A may change while in QSA)
                 # Codes 0..4: automatic transition 12 once the quick stop is done
                 # (code 0 disables the drive function at once: the motor coasts, brake closes).
                 ramp = StopRamp.NONE if code == 0 else StopRamp.HOLD
@@ -226,9 +232,13 @@ class PowerStateMachine:
             self._enter(p.number, p.target)
 
     # ---- derived outputs ------------------------------------------------------------------
+    _fra_powered = False  # Fault reaction active entered from a state with power on
+
     @property
     def power_on(self) -> bool:
         """High-level power applied (statusword bit 4, voltage enabled)."""
+        if self.state == State.FAULT_REACTION_ACTIVE:
+            return self._fra_powered
         return self.state in POWER_ON_STATES
 
     @property
@@ -317,18 +327,16 @@ class PowerStateMachine:
             elif cmd in (Command.DISABLE_VOLTAGE, Command.QUICK_STOP):
                 self._enter(10, State.SWITCH_ON_DISABLED)
         elif s == State.OPERATION_ENABLED:
+            if p is not None and (p.braking or p.number == 9):
+                return  # the motor stands and the brake is closing (or disable voltage is
+                #         under way): nothing but a fault interrupts that
             if cmd is Command.QUICK_STOP:
                 self.pending = None
                 self._enter(11, State.QUICK_STOP_ACTIVE)
-            elif p is not None and p.number == 9:
-                return  # disable voltage is under way; only quick stop overrides it
             elif cmd is Command.DISABLE_VOLTAGE:
                 self._leave_released(9, State.SWITCH_ON_DISABLED, StopRamp.HOLD)
             elif cmd is Command.ENABLE_OPERATION:
-                if p is not None and not p.braking:
-                    self.pending = None  # a pending 5 or 8 still ramping is cancelled
-            elif p is not None and p.number in (5, 8) and p.braking:
-                return  # the brake is closing: let the transition finish
+                self.pending = None  # a pending 5 or 8 still ramping is cancelled
             elif cmd is Command.SWITCH_ON:
                 if p is not None and p.number == 5:
                     return  # the same command again: already under way

@@ -21,6 +21,7 @@ from firmware_model.brake import Brake
 from firmware_model.cia402 import (
     BRAKE_RELEASED_STATES,
     CW_HALT,
+    Command,
     OptionCodes,
     PowerStateMachine,
     State,
@@ -235,11 +236,14 @@ class Drive:
         self.inertia_table = table
 
     def raise_fault(self, code: int) -> None:
-        """A fault signal (transition 13) with its EMCY error code."""
-        if self.sm.state in (State.FAULT_REACTION_ACTIVE, State.FAULT):
-            return
+        """A fault signal (transition 13) with its EMCY error code. A further fault while
+        already faulted is still recorded and reported (EMCY), without a transition."""
         self.fault_codes.append(code)
         self.error_code = code
+        if self.faulted:
+            if self.emcy_hook is not None:
+                self.emcy_hook(code)
+            return
         if self.follower is not None or self.segment_armed:
             self.segment_armed = False
             self._stop_segments(JointStatus.ERROR)
@@ -253,10 +257,10 @@ class Drive:
         if option == 1:
             self.raise_fault(0x8130)
         elif option == 2:
-            self.sm.controlword(0x0000)
+            self.sm.command(Command.DISABLE_VOLTAGE)
             self._after_transitions()
         elif option == 3:
-            self.sm.controlword(0x0002)
+            self.sm.command(Command.QUICK_STOP)
             self._after_transitions()
 
     @property
@@ -283,7 +287,7 @@ class Drive:
         servo_on = sm.drive_function_enabled
         if not (servo_on and (sm.stop_ramp is not None or self.halted)):
             self._stop_started_us = None  # no stop in progress: the next one starts afresh
-        self.internal_limit = False
+        self.internal_limit = self._pp_limited and self.mode == MODE_PROFILE_POSITION
         d = self.demand
         if not servo_on:
             d.position, d.velocity, d.acceleration = p, 0.0, 0.0
@@ -425,10 +429,11 @@ class Drive:
         """One tick of a stop; True once the ramp has ended and the joint stands still (or the
         stop timeout 0x2611 has run out, so that a stop can never hang a transition)."""
         prm, d = self.params, self.demand
-        if self._stop_started_us is None:
+        if self._stop_started_us is None or self._stop_ramp_kind is not ramp:
+            # A new stop starts from the demand as it is (not from the measured position,
+            # which would drop the torque that holds a loaded axis and make it sag).
             self._stop_started_us = self.now_us
-            # Start the ramp from the motion as it is, so the stop is smooth.
-            d.position, d.velocity = self.position, self.velocity
+            self._stop_ramp_kind = ramp
         if ramp is StopRamp.HOLD:
             d.velocity = d.acceleration = 0.0
             done = True
@@ -558,6 +563,12 @@ class Drive:
         if cw & 0x40:  # relative
             base = self._pp_target if self._pp_target is not None else self.demand.position
             target = base + target
+        # The target itself is limited (software limits, and never beyond L1/L2), so that the
+        # generator does not run on outside the range while the set point is clamped.
+        prm = self.params
+        lo, hi = max(prm.sw_min, prm.tracks.l1), min(prm.sw_max, prm.tracks.l2)
+        self._pp_limited = not lo <= target <= hi
+        target = min(max(target, lo), hi)
         if self._pp_target is None or cw & 0x20:  # idle, or change set immediately
             self._pp_target, self._pp_next = target, None
         else:
@@ -613,6 +624,8 @@ class Drive:
                 self._park()
 
     _settle_since_us = 0
+    _pp_limited = False  # the present profile-position target was limited (bit 11)
+    _stop_ramp_kind: StopRamp | None = None
     _seg_stop_since_us = 0
 
     def _park(self) -> None:

@@ -40,7 +40,7 @@ from firmware_model.object_store import (
     ABORT_STATE,
     ObjectStore,
 )
-from firmware_model.pdo import EMCY_PARAMETER, PdoEngine
+from firmware_model.pdo import EMCY_PARAMETER, PdoEngine, is_restricted
 from firmware_model.port import JointPort
 from firmware_model.segments import (
     TableError,
@@ -142,6 +142,9 @@ class ServoNode:
             self.emcy.register = 0
         else:
             self.store.reset(communication_only=True)
+        consumer = HeartbeatConsumer()  # monitoring starts afresh with the next heartbeats
+        consumer.configure([self.store.value(0x1016, i) for i in (1, 2)])
+        self.hb_consumer = consumer
         self.pdo.reconfigure()
         self.pdo.compile()
         self.pdo.reset_counters()
@@ -299,9 +302,13 @@ class ServoNode:
 
         # communication objects
         def sync_cob(sub: int, v: int) -> None:
+            if v & 0x20000000 or (v & 0x7FF != 0x080 and is_restricted(v & 0x7FF)):
+                raise SdoAbortedError(ABORT_INVALID_VALUE)
             node.sync_cob_id = v & 0x7FF
 
         def emcy_cob(sub: int, v: int) -> None:
+            if v & 0x20000000 or is_restricted(v & 0x7FF):
+                raise SdoAbortedError(ABORT_INVALID_VALUE)
             node.emcy.cob_id, node.emcy.enabled = v & 0x7FF, not v & 0x80000000
 
         def emcy_inhibit(sub: int, v: int) -> None:

@@ -43,6 +43,9 @@ ABORT_INVALID_VALUE = 0x06090030
 ABORT_MAX_LESS_MIN = 0x06090036
 ABORT_STATE = 0x08000022
 ABORT_COMMAND = 0x05040001
+ABORT_OUT_OF_MEMORY = 0x05040005
+ABORT_LENGTH = 0x06070010
+MAX_TRANSFER = 65536  # largest segmented download the server buffers
 
 Handler = Callable[[int, Any], None]
 Getter = Callable[[], Any]
@@ -66,6 +69,7 @@ class DriveSdoServer(SdoServer):
         self._subindex = 0
         self._active: str | None = None  # "download" / "upload" while segmented
         self._last_response = 0
+        self._expected: int | None = None  # size a segmented download announced
 
     def on_request(self, can_id: int, data: bytes, timestamp: float) -> None:
         if len(data) != 8:
@@ -78,10 +82,23 @@ class DriveSdoServer(SdoServer):
         if ccs == REQUEST_DOWNLOAD:
             _, index, subindex = struct.unpack_from("<BHB", data)
             self._index, self._subindex = index, subindex
+            self._expected = None
+            if not data[0] & 0x02 and data[0] & 0x01:  # segmented, size indicated
+                self._expected = struct.unpack_from("<I", data, 4)[0]
             try:
                 self._node.check_writable(index, subindex)
+                if self._expected is not None and self._expected > MAX_TRANSFER:
+                    raise SdoAbortedError(ABORT_OUT_OF_MEMORY)
             except SdoAbortedError as exc:
                 self.abort(exc.code)
+                return
+        if ccs == REQUEST_SEGMENT_DOWNLOAD:
+            total = len(self._buffer) + 7 - ((data[0] >> 1) & 0x7)
+            if total > MAX_TRANSFER:
+                self.abort(ABORT_OUT_OF_MEMORY)
+                return
+            if data[0] & 0x01 and self._expected is not None and total != self._expected:
+                self.abort(ABORT_LENGTH)  # fewer or more bytes than the initiate announced
                 return
         self._last_response = 0
         super().on_request(can_id, data, timestamp)

@@ -44,6 +44,17 @@ EMCY_PDO_LENGTH = 0x8210
 EMCY_PDO_LENGTH_EXCEEDED = 0x8220
 EMCY_PARAMETER = 0x6320
 
+# CiA 301 7.3.5 restricted CAN-IDs: NMT, the low ids, TIME/EMCY area ends, SDO, LSS/NMT-EC.
+RESTRICTED_IDS = (range(0x000, 0x080), range(0x101, 0x181), range(0x581, 0x600),
+                  range(0x601, 0x680), range(0x6E0, 0x700), range(0x701, 0x780),
+                  range(0x780, 0x800))
+
+
+def is_restricted(can_id: int) -> bool:
+    """True for the CAN-IDs CiA 301 forbids for PDO, SYNC, EMCY and TIME."""
+    return any(can_id in r for r in RESTRICTED_IDS)
+
+
 DUMMY_SIZES = {0x0002: 8, 0x0003: 16, 0x0004: 32, 0x0005: 8, 0x0006: 16, 0x0007: 32}
 
 
@@ -95,9 +106,13 @@ class PdoEngine:
             valid = not cob & PDO_INVALID
             if base in (0x1400, 0x1800):
                 if sub == 1:
-                    if value & EXTENDED_ID:
-                        raise SdoAbortedError(ABORT_INVALID_VALUE)  # 29-bit ids not supported
+                    if value & EXTENDED_ID or is_restricted(value & 0x7FF):
+                        raise SdoAbortedError(ABORT_INVALID_VALUE)  # 29-bit or reserved id
                     new_valid = not value & PDO_INVALID
+                    if new_valid and not is_tx and any(
+                            p.valid and p.cob_id == value & 0x7FF and p.number != n
+                            for p in self.rpdos):
+                        raise SdoAbortedError(ABORT_INVALID_VALUE)  # another RPDO has it
                     if valid and new_valid and (value & 0x7FF) != (cob & 0x7FF):
                         raise SdoAbortedError(ABORT_INVALID_VALUE)  # change id only when invalid
                     if new_valid and not valid:

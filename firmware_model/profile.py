@@ -70,6 +70,12 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
     else:
         a = direction * accel if abs(v) < v_max else 0.0
     v_new = v + a * dt
+    # Never faster than what can still be stopped at ``decel`` in the distance left (else a
+    # high acceleration with a low deceleration overshoots on every step).
+    v_stop = math.sqrt(2.0 * decel * abs(err))
+    if moving_toward and abs(v_new) > v_stop:
+        v_new = direction * max(v_stop, abs(v) - decel * dt)
+        a = (v_new - v) / dt
     if abs(v_new) > v_max and v_new * direction > 0:
         v_new = direction * v_max
         a = (v_new - v) / dt

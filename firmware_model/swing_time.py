@@ -8,7 +8,8 @@ used as it is; one that enters a track is deflected so that it can never reach t
          ELSE IF S < W1 THEN L1 - (L1-W1)^2 / ((L1-W1) + (S-W1))
          ELSE S
 
-The map is continuous, monotonic, has slope 1 at the tracks and tends to the limits only as S
+(Computed in an algebraically identical, better-conditioned form; see the function.) The map
+is continuous, monotonic, has slope 1 at the tracks and tends to the limits only as S
 goes to infinity. In floating point a huge S would round onto the limit itself, so the result is
 held one ulp inside it: the invariant "never reaches a limit" holds for every finite input.
 """
@@ -51,13 +52,16 @@ class WarningTracks:
 
 def swing_time_set_point(s: float, l1: float, w1: float, w2: float, l2: float) -> float:
     """Deflect set point ``s`` away from the limits ``l1``/``l2`` beyond tracks ``w1``/``w2``."""
+    # L - D^2 / (D + X) with D = L - W, X = S - W is computed as W + D / (1 + D / X): the same
+    # value, but without the cancellation of L - D^2/(D + X) when X is small, and built only
+    # of monotonic floating-point steps, so the result is monotonic in S to the last bit.
     if s > w2:
         d = l2 - w2
-        out = l2 - d * d / (d + (s - w2))
+        out = w2 + d / (1.0 + d / (s - w2))
         return out if out < l2 else math.nextafter(l2, -math.inf)
     if s < w1:
         d = l1 - w1
-        out = l1 - d * d / (d + (s - w1))
+        out = w1 + d / (1.0 + d / (s - w1))
         return out if out > l1 else math.nextafter(l1, math.inf)
     if s != s:
         raise ValueError("set point is NaN")

@@ -153,7 +153,7 @@ def objects() -> list[Obj]:
     add(var(0x6040, "Controlword", U16, "rw", "0", pdo=True))
     add(var(0x6041, "Statusword", U16, "ro", "0", pdo=True))
     add(var(0x605A, "Quick stop option code", I16, "rw", "2", low="0", high="8"))
-    add(var(0x605B, "Shutdown option code", I16, "rw", "0", low="0", high="1"))
+    add(var(0x605B, "Shutdown option code", I16, "rw", "1", low="0", high="1"))
     add(var(0x605C, "Disable operation option code", I16, "rw", "1", low="0", high="1"))
     add(var(0x605D, "Halt option code", I16, "rw", "1", low="1", high="4"))
     add(var(0x605E, "Fault reaction option code", I16, "rw", "2", low="0", high="4"))
