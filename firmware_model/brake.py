@@ -42,13 +42,15 @@ class Brake:
 
     def command(self, release: bool) -> None:
         """Ask for the brake open (True) or closed (False); restarts the delay on a change."""
-        if release and self.state in (BrakeState.ENGAGED, BrakeState.ENGAGING):
-            self.state = BrakeState.RELEASING
-            self._remaining_us = self.release_delay_us
-        elif not release and self.state in (BrakeState.RELEASED, BrakeState.RELEASING):
+        if release:
+            if self.state in (BrakeState.ENGAGED, BrakeState.ENGAGING):
+                self.state = BrakeState.RELEASING
+                self._remaining_us = self.release_delay_us
+                self._settle()
+        elif self.state in (BrakeState.RELEASED, BrakeState.RELEASING):
             self.state = BrakeState.ENGAGING
             self._remaining_us = self.engage_delay_us
-        self._settle()
+            self._settle()
 
     def advance(self, dt_us: int) -> None:
         if self.state in (BrakeState.RELEASING, BrakeState.ENGAGING):

@@ -257,11 +257,14 @@ class Drive:
         if option == 1:
             self.raise_fault(0x8130)
         elif option == 2:
-            self.sm.command(Command.DISABLE_VOLTAGE)
-            self._after_transitions()
+            self.local_command(Command.DISABLE_VOLTAGE)
         elif option == 3:
-            self.sm.command(Command.QUICK_STOP)
-            self._after_transitions()
+            self.local_command(Command.QUICK_STOP)
+
+    def local_command(self, cmd: Command) -> None:
+        """A command from the drive itself (a 0x6007 reaction, the rack shutting down)."""
+        self.sm.command(cmd)
+        self._after_transitions()
 
     @property
     def faulted(self) -> bool:
@@ -279,13 +282,15 @@ class Drive:
 
         sm = self.sm
         release = sm.brake_release_allowed and not self.parked
-        self.brake.command(release)
-        self.brake.advance(dt_us)
+        brake = self.brake
+        brake.command(release)
+        brake.advance(dt_us)
 
         stopped = False
         tau_ff = 0.0
-        servo_on = sm.drive_function_enabled
-        if not (servo_on and (sm.stop_ramp is not None or self.halted)):
+        ramp = sm.stop_ramp
+        servo_on = sm.state in BRAKE_RELEASED_STATES and ramp is not StopRamp.NONE
+        if not (servo_on and (ramp is not None or self.halted)):
             self._stop_started_us = None  # no stop in progress: the next one starts afresh
         self.internal_limit = self._pp_limited and self.mode == MODE_PROFILE_POSITION
         d = self.demand
@@ -294,7 +299,6 @@ class Drive:
             self.servo.reset()
             stopped = abs(v) <= prm.standstill_velocity
         else:
-            ramp = sm.stop_ramp
             if ramp is not None:
                 stopped = self._follow_stop_ramp(ramp)
             elif self.parked or not self.brake.is_open:
@@ -336,7 +340,10 @@ class Drive:
             self.servo.reset()
         self.torque = tau
         self.port.set_torque(tau)
-        self.port.set_brake(self.brake.engaged_command)
+        engaged = brake.engaged_command
+        if engaged is not self._brake_out:
+            self._brake_out = engaged
+            self.port.set_brake(engaged)
 
         self._update_target_reached(p, v)
         self._update_segments_after_step(p, v)
@@ -382,8 +389,9 @@ class Drive:
             and not self.halted
 
     def _after_transitions(self) -> None:
-        new = self.sm.transitions[self._n_transitions:]
-        self._n_transitions = len(self.sm.transitions)
+        n = len(self.sm.transitions)
+        new = self.sm.transitions[self._n_transitions:] if n != self._n_transitions else ()
+        self._n_transitions = n
         for t in new:
             if t in (4, 16):
                 # Enable operation: clear internal set points, start from where the joint is.
@@ -407,10 +415,11 @@ class Drive:
                 self.error_code = 0
                 if self.fault_reset_hook is not None:
                     self.fault_reset_hook()
-        moving = self.follower is not None or self.segment_armed
+        if not (self.follower is not None or self.segment_armed):
+            return
         leaving = self.sm.state not in BRAKE_RELEASED_STATES or (
             self.sm.pending is not None and not self.segment_stopping)
-        if moving and leaving:
+        if leaving:
             self.segment_armed = False
             self._stop_segments(JointStatus.STOPPED)
 
@@ -624,6 +633,7 @@ class Drive:
                 self._park()
 
     _settle_since_us = 0
+    _brake_out: bool | None = None  # the brake output last written to the port
     _pp_limited = False  # the present profile-position target was limited (bit 11)
     _stop_ramp_kind: StopRamp | None = None
     _seg_stop_since_us = 0

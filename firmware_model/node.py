@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +56,7 @@ logger = logging.getLogger(__name__)
 DEFAULT_EDS = Path(__file__).resolve().parent.parent / "configs" / "servo_drive.eds"
 EMCY_HEARTBEAT = 0x8130
 EMCY_SYNC_LENGTH = 0x8240
+EMCY_SYNC_LOST = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (monitoring on)
 
 # Objects the drive works from: a write marks its parameters for recomputation.
 PARAM_OBJECTS = (0x2010, 0x2400, 0x2500, 0x2600, 0x2610, 0x2611, 0x2000, 0x605A, 0x605B,
@@ -91,7 +92,8 @@ class ServoNode:
 
     def __init__(self, node_id: int, port: JointPort, transmit: Transmit | None = None, *,
                  eds: str | Path = DEFAULT_EDS, servo_period_us: int = 1000,
-                 stored: dict[tuple[int, int], Any] | None = None) -> None:
+                 stored: dict[tuple[int, int], Any]
+                 | Sequence[tuple[int, int, Any]] | None = None) -> None:
         if not 1 <= node_id <= 127:
             raise ValueError(f"node id {node_id} out of range 1..127")
         self.id = node_id
@@ -110,11 +112,18 @@ class ServoNode:
         self._next_hb_us = 0
         self.sync_cob_id = 0x80
         self.sync_count = 0
+        self.sync_period_us = 0  # 0x1006: expected SYNC period, 0 = no SYNC monitoring
+        self._last_sync_us: int | None = None
+        self._sync_lost_reported = False
         self.powered = False
         self.drive = self._new_drive()
         self._params_dirty = True
         self._bind()
-        for (index, sub), value in (stored or {}).items():
+        # The drive's commissioning: parameters written in order through the normal checks,
+        # then kept as its non-volatile values (restored by every reset node).
+        writes = [(i, s, v) for (i, s), v in stored.items()] if isinstance(stored, dict) \
+            else list(stored or [])
+        for index, sub, value in writes:
             try:
                 self.store.write(index, sub, value)
             except SdoAbortedError as exc:
@@ -159,7 +168,10 @@ class ServoNode:
 
     def _nmt_changed(self) -> None:
         self.emcy.can_send = self.nmt.state in EMCY_STATES
-        self.drive.remote = self.nmt.state == NmtState.OPERATIONAL
+        self._operational = self.nmt.state == NmtState.OPERATIONAL
+        self.drive.remote = self._operational
+
+    _operational = False
 
     # ---- frames in ----------------------------------------------------------------------------
     def on_frame(self, can_id: int, data: bytes, is_remote: bool = False) -> None:
@@ -205,6 +217,8 @@ class ServoNode:
         self.pdo.compile()
         self._sync_params()
         self.sync_count += 1
+        self._last_sync_us = self.now_us
+        self._sync_lost_reported = False
         if self.nmt.state == NmtState.OPERATIONAL:
             self.pdo.apply_latched()
         self.drive.on_sync()
@@ -229,11 +243,26 @@ class ServoNode:
         if self.hb_consumer.times_us:
             for _node in self.hb_consumer.expired(now):
                 self._heartbeat_lost()
+        if self.sync_period_us and self._last_sync_us is not None \
+                and not self._sync_lost_reported \
+                and now - self._last_sync_us > 2 * self.sync_period_us:
+            self._sync_lost()
         self.drive.step()
-        if self.nmt.state == NmtState.OPERATIONAL:
-            self.pdo.compile()  # an SDO write may have just enabled an event TPDO
-            if self.pdo.event_tpdos:
-                self.pdo.poll_events(now)
+        if self._operational:
+            pdo = self.pdo
+            if pdo._dirty:
+                pdo.compile()  # an SDO write may have just enabled an event TPDO
+            if pdo.event_tpdos:
+                pdo.poll_events(now)
+
+    def _sync_lost(self) -> None:
+        """SYNC monitoring (0x1006 set, a SYNC seen): the set points stopped coming. With the
+        power stage enabled that is a fault (EMCY 0xFF10); otherwise a warning."""
+        self._sync_lost_reported = True
+        if self.drive.sm.power_on and not self.drive.faulted:
+            self.drive.raise_fault(EMCY_SYNC_LOST)
+        else:
+            self.emcy.warn(EMCY_SYNC_LOST, self.now_us)
 
     def _heartbeat_lost(self) -> None:
         option = self.store.value(0x6007)
@@ -332,7 +361,12 @@ class ServoNode:
                 raise SdoAbortedError(ABORT_INVALID_VALUE)  # only "0" (clear) may be written
             node.emcy.history.clear()
 
+        def cycle_period(sub: int, v: int) -> None:
+            node.sync_period_us = v
+            node._last_sync_us = None  # monitoring starts with the next SYNC
+
         s.on_write(0x1005, sync_cob)
+        s.on_write(0x1006, cycle_period)
         s.on_write(0x1014, emcy_cob)
         s.on_write(0x1015, emcy_inhibit)
         s.on_write(0x1017, producer)

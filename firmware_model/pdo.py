@@ -170,10 +170,13 @@ class PdoEngine:
         """Mark every PDO for recompilation (after a reset restored the defaults)."""
         self._dirty = True
 
+    version = 0  # bumped on every recompilation: routing tables key on it
+
     def compile(self) -> None:
         if not self._dirty:
             return
         self._dirty = False
+        self.version += 1
         old_tx = {p.number: p for p in self.tpdos}
         self.rpdos = [self._compile(0x1400 + n, 0x1600 + n, n, False) for n in range(4)]
         self.tpdos = [self._compile(0x1800 + n, 0x1A00 + n, n, True) for n in range(4)]

@@ -1,0 +1,58 @@
+# The simulated Stanford arm: MuJoCo model, bus, and one CiA 402 drive node per joint.
+# Units: revolute joints in rad, N m; the prismatic boom in m, N.
+model: stanford_arm.xml
+servo_period_us: 1000          # drive servo and physics rate (the model's timestep is 1 ms)
+bus:
+  bitrate: 1000000
+  sync_period_us: 10000        # expected SYNC period; 0x1006 written by the master wins
+  sync_timeout_periods: 3      # SYNC missing this many periods: SYNC lost
+master_node_id: 127            # the host's heartbeat the drives watch (0x1016), if configured
+joints:
+  - name: j1_waist
+    node_id: 1
+    encoder_counts: 131072     # increments per motor revolution (0x608F:01)
+    gear: 100                  # motor revolutions per joint revolution
+    warning_margin: 0.1        # W1 = L1 + margin, W2 = L2 - margin (L from the model's range)
+    max_torque: 150
+    brake: {holding: 120, release_ms: 40, engage_ms: 30}
+    gains: {kp: 4000, kd: 300, ki: 40000, integral_limit: 40}
+  - name: j2_shoulder
+    node_id: 2
+    encoder_counts: 131072
+    gear: 160
+    warning_margin: 0.08
+    max_torque: 300
+    brake: {holding: 200, release_ms: 40, engage_ms: 30}
+    gains: {kp: 4000, kd: 300, ki: 40000, integral_limit: 120}
+  - name: j3_boom
+    node_id: 3
+    encoder_counts: 4096
+    lead: 0.005                # m of boom travel per motor revolution (prismatic joints)
+    warning_margin: 0.02
+    max_torque: 400
+    brake: {holding: 400, release_ms: 40, engage_ms: 30}
+    gains: {kp: 6000, kd: 500, ki: 60000, integral_limit: 150}
+  - name: j4_wrist_roll
+    node_id: 4
+    encoder_counts: 16384
+    gear: 50
+    warning_margin: 0.1
+    max_torque: 20
+    brake: {holding: 10, release_ms: 20, engage_ms: 20}
+    gains: {kp: 16, kd: 1.2, ki: 160, integral_limit: 5}
+  - name: j5_wrist_pitch
+    node_id: 5
+    encoder_counts: 16384
+    gear: 50
+    warning_margin: 0.1
+    max_torque: 20
+    brake: {holding: 10, release_ms: 20, engage_ms: 20}
+    gains: {kp: 25, kd: 2.0, ki: 250, integral_limit: 5}
+  - name: j6_tool_roll
+    node_id: 6
+    encoder_counts: 16384
+    gear: 50
+    warning_margin: 0.1
+    max_torque: 10
+    brake: {holding: 5, release_ms: 20, engage_ms: 20}
+    gains: {kp: 7, kd: 0.5, ki: 70, integral_limit: 2}

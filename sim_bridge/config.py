@@ -1,0 +1,164 @@
+"""The rack's configuration (YAML): the model, the bus, and one drive per joint.
+
+Every error names the file, the key and the reason (``ConfigError``), so ``hal-sim`` can say in
+one line what is wrong. See ``configs/stanford_arm.yaml`` for the keys.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A configuration problem: ``file: key: reason``."""
+
+    def __init__(self, path: Path | str, key: str, reason: str) -> None:
+        super().__init__(f"{path}: {key}: {reason}")
+        self.path, self.key, self.reason = str(path), key, reason
+
+
+@dataclass(frozen=True)
+class BrakeConfig:
+    holding: float  # N m (or N) the closed brake holds
+    release_ms: int
+    engage_ms: int
+
+
+@dataclass(frozen=True)
+class GainsConfig:
+    kp: float
+    kd: float
+    ki: float = 0.0
+    integral_limit: float = 0.0
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    name: str
+    node_id: int
+    encoder_counts: int
+    gear: float | None  # revolute: motor revolutions per joint revolution
+    lead: float | None  # prismatic: m per motor revolution
+    warning_margin: float
+    max_torque: float
+    brake: BrakeConfig
+    gains: GainsConfig
+
+    def counts_per_unit(self, prismatic: bool) -> float:
+        """Encoder counts per rad (revolute) or per m (prismatic)."""
+        if prismatic:
+            assert self.lead is not None
+            return self.encoder_counts / self.lead
+        assert self.gear is not None
+        return self.encoder_counts * self.gear / (2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class RackConfig:
+    path: Path
+    model: Path
+    servo_period_us: int
+    bitrate: int
+    sync_period_us: int
+    sync_timeout_periods: float
+    master_node_id: int | None
+    joints: tuple[JointConfig, ...] = field(default_factory=tuple)
+
+
+def _get(d: dict, key: str, where: str, path: Path, kind: type | tuple, default: Any = ...,
+         check: Any = None, reason: str = "") -> Any:
+    if key not in d:
+        if default is ...:
+            raise ConfigError(path, f"{where}{key}", "missing")
+        return default
+    v = d[key]
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if isinstance(v, bool) or not isinstance(v, kinds):
+        names = " or ".join(k.__name__ for k in kinds)
+        raise ConfigError(path, f"{where}{key}", f"must be {names}, got {v!r}")
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ConfigError(path, f"{where}{key}", f"must be finite, got {v!r}")
+    if check is not None and not check(v):
+        raise ConfigError(path, f"{where}{key}", f"{reason}, got {v!r}")
+    return v
+
+
+NUM = (int, float)
+
+
+def load_rack_config(path: str | Path) -> RackConfig:
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(path, "(file)", exc.strerror or str(exc)) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(path, "(file)", f"not valid YAML: {exc}".splitlines()[0]) from None
+    if not isinstance(raw, dict):
+        raise ConfigError(path, "(file)", "must be a mapping at the top level")
+    model = path.parent / _get(raw, "model", "", path, str)
+    if not model.is_file():
+        raise ConfigError(path, "model", f"no such file {model}")
+    servo = _get(raw, "servo_period_us", "", path, int, 1000, lambda v: 100 <= v <= 100_000,
+                 "must be 100..100000")
+    bus = _get(raw, "bus", "", path, dict, {})
+    bitrate = _get(bus, "bitrate", "bus.", path, int, 1_000_000,
+                   lambda v: v in (10_000, 20_000, 50_000, 125_000, 250_000, 500_000, 800_000,
+                                   1_000_000), "must be a CiA 301 bit rate")
+    sync = _get(bus, "sync_period_us", "bus.", path, int, 10_000,
+                lambda v: v >= servo and v % servo == 0,
+                f"must be a positive multiple of servo_period_us ({servo})")
+    timeout = _get(bus, "sync_timeout_periods", "bus.", path, NUM, 3, lambda v: v >= 1.5,
+                   "must be at least 1.5")
+    master = _get(raw, "master_node_id", "", path, int, None, lambda v: 1 <= v <= 127,
+                  "must be 1..127")
+    joints_raw = _get(raw, "joints", "", path, list, check=lambda v: len(v) > 0,
+                      reason="must list at least one joint")
+    joints = []
+    seen: set[int] = set()
+    for i, j in enumerate(joints_raw):
+        w = f"joints[{i}]."
+        if not isinstance(j, dict):
+            raise ConfigError(path, f"joints[{i}]", "must be a mapping")
+        node_id = _get(j, "node_id", w, path, int, check=lambda v: 1 <= v <= 127,
+                       reason="must be 1..127")
+        if node_id in seen:
+            raise ConfigError(path, f"{w}node_id", f"node id {node_id} is used twice")
+        seen.add(node_id)
+        b = _get(j, "brake", w, path, dict)
+        g = _get(j, "gains", w, path, dict)
+        positive = (lambda v: v > 0, "must be positive")
+        nonneg = (lambda v: v >= 0, "must not be negative")
+        joints.append(JointConfig(
+            name=_get(j, "name", w, path, str),
+            node_id=node_id,
+            encoder_counts=_get(j, "encoder_counts", w, path, int, check=positive[0],
+                                reason=positive[1]),
+            gear=_get(j, "gear", w, path, NUM, None, *positive),
+            lead=_get(j, "lead", w, path, NUM, None, *positive),
+            warning_margin=_get(j, "warning_margin", w, path, NUM, check=positive[0],
+                                reason=positive[1]),
+            max_torque=_get(j, "max_torque", w, path, NUM, check=positive[0],
+                            reason=positive[1]),
+            brake=BrakeConfig(
+                holding=_get(b, "holding", f"{w}brake.", path, NUM, check=nonneg[0],
+                             reason=nonneg[1]),
+                release_ms=_get(b, "release_ms", f"{w}brake.", path, int, 40,
+                                lambda v: 0 <= v <= 65535, "must be 0..65535"),
+                engage_ms=_get(b, "engage_ms", f"{w}brake.", path, int, 30,
+                               lambda v: 0 <= v <= 65535, "must be 0..65535")),
+            gains=GainsConfig(
+                kp=_get(g, "kp", f"{w}gains.", path, NUM, check=nonneg[0], reason=nonneg[1]),
+                kd=_get(g, "kd", f"{w}gains.", path, NUM, check=nonneg[0], reason=nonneg[1]),
+                ki=_get(g, "ki", f"{w}gains.", path, NUM, 0.0, *nonneg),
+                integral_limit=_get(g, "integral_limit", f"{w}gains.", path, NUM, 0.0,
+                                    *nonneg)),
+        ))
+    return RackConfig(path=path, model=model, servo_period_us=servo, bitrate=bitrate,
+                      sync_period_us=sync, sync_timeout_periods=float(timeout),
+                      master_node_id=master, joints=tuple(joints))

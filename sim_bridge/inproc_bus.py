@@ -1,0 +1,376 @@
+"""A timed, deterministic in-process CAN bus for python-can (interface name ``inproc``).
+
+python-can's ``virtual`` interface copies every frame to every other bus at once and ignores
+bitrate. This one models the wire: a shared :class:`VirtualCanChannel` owns a virtual clock
+(integer nanoseconds), transmits one frame at a time for its exact stuffed length at the
+configured bitrate, arbitrates pending frames by identifier (lowest wins, as on CAN), stamps each
+received frame with the virtual time its last bit left the wire, and accounts bus load. It can
+drop, delay or corrupt frames on request, for fault tests.
+
+Time moves only when someone moves it, which makes runs deterministic:
+
+* ``bus.send()`` puts the frame in the channel and, unless the channel is already delivering,
+  runs the wire until nothing is pending. So a request and its answer complete inside one
+  ``send()`` (canopen's blocking SDO client works without threads), and the clock advances by
+  the frames' real durations.
+* ``channel.run_until(t)`` / ``run_for(dt)`` let time pass, firing timers (``call_at``,
+  ``call_every``: a SYNC producer, a rack's servo ticks) and frames in time order.
+
+Receivers either register a listener (``bus.add_listener(fn)``, called synchronously with each
+delivered message: the virtual-time way) or read with ``bus.recv()``, which returns what has
+been delivered and never waits (there is no wall time to wait for).
+
+Usage from python-can: ``can.Bus(interface="inproc", channel="arm", bitrate=1_000_000)``; buses
+with the same channel name share one wire. ``get_channel(name)`` returns the wire itself.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+
+from sim_bridge.can_timing import frame_bits
+
+Listener = Callable[[can.Message], None]
+
+_CHANNELS: dict[str, VirtualCanChannel] = {}
+
+
+def get_channel(name: str, bitrate: int = 1_000_000) -> VirtualCanChannel:
+    """The shared wire called ``name`` (created on first use)."""
+    ch = _CHANNELS.get(name)
+    if ch is None:
+        ch = _CHANNELS[name] = VirtualCanChannel(name, bitrate)
+    return ch
+
+
+def remove_channel(name: str) -> None:
+    _CHANNELS.pop(name, None)
+
+
+@dataclass
+class FaultRule:
+    """Applies to the next ``count`` frames matching ``can_id`` (None: any) / ``predicate``.
+
+    ``action``: "drop" (lost, never delivered), "delay" (held back ``delay_ns`` before it may
+    arbitrate), or "corrupt" (delivered with data XOR ``xor``, as an undetected error would).
+    """
+
+    action: str
+    can_id: int | None = None
+    count: int = 1
+    delay_ns: int = 0
+    xor: bytes = b"\xff"
+    predicate: Callable[[can.Message], bool] | None = None
+
+    def matches(self, msg: can.Message) -> bool:
+        if self.count <= 0:
+            return False
+        if self.can_id is not None and msg.arbitration_id != self.can_id:
+            return False
+        return self.predicate is None or self.predicate(msg)
+
+
+@dataclass(order=True)
+class _Pending:
+    ready_ns: int
+    arbitration_id: int
+    seq: int
+    duration_ns: int = field(compare=False)
+    msg: can.Message = field(compare=False)
+    sender: InProcessBus | None = field(compare=False)
+
+
+class VirtualCanChannel:
+    """One CAN wire with a virtual clock."""
+
+    def __init__(self, name: str, bitrate: int = 1_000_000) -> None:
+        if bitrate <= 0:
+            raise ValueError(f"bitrate must be positive, got {bitrate}")
+        self.name = name
+        self.bitrate = bitrate
+        self.now_ns = 0
+        self.buses: list[InProcessBus] = []
+        self.monitors: list[Listener] = []  # see every frame (loggers, bus-load meters)
+        self.faults: list[FaultRule] = []
+        self._pending: list[_Pending] = []
+        self._timers: list[tuple[int, int, Callable[[], None]]] = []
+        self._seq = itertools.count()
+        self._bus_free_ns = 0
+        self._busy_ns = 0
+        self._load_since_ns = 0
+        self._delivering = False
+        self._flushing = False
+        self._ns_cache: dict[tuple, int] = {}
+        self._next: tuple[_Pending, int] | None = None  # arbitration result, until it changes
+        self.frames_delivered = 0
+        self.frames_dropped = 0
+        self.frames_refused = 0  # a sender's transmit queue was full (the bus is saturated)
+        self.offered_bits = 0
+
+    # ---- time -------------------------------------------------------------------------------
+    @property
+    def now(self) -> float:
+        return self.now_ns * 1e-9
+
+    def call_at(self, t_ns: int, fn: Callable[[], None]) -> None:
+        heapq.heappush(self._timers, (t_ns, next(self._seq), fn))
+
+    def call_every(self, period_ns: int, fn: Callable[[], None],
+                   start_ns: int | None = None) -> Callable[[], None]:
+        """Call ``fn`` every ``period_ns``; returns a function that cancels it."""
+        alive = [True]
+
+        def fire(t: int) -> None:
+            if not alive[0]:
+                return
+            self.call_at(t + period_ns, lambda: fire(t + period_ns))
+            fn()
+
+        first = self.now_ns + period_ns if start_ns is None else start_ns
+        self.call_at(first, lambda: fire(first))
+
+        def cancel() -> None:
+            alive[0] = False
+
+        return cancel
+
+    def run_until(self, t_ns: int) -> None:
+        """Let virtual time pass until ``t_ns``: timers and frames in time order. Frames sent
+        meanwhile (by timers or listeners) queue for the wire; none ends after ``t_ns``."""
+        was = self._flushing
+        self._flushing = True
+        try:
+            while True:
+                t_frame = self._next_frame_end()
+                t_timer = self._timers[0][0] if self._timers else None
+                if t_timer is not None and t_timer <= t_ns and (
+                        t_frame is None or t_timer < t_frame):
+                    _, _, fn = heapq.heappop(self._timers)
+                    self.now_ns = max(self.now_ns, t_timer)
+                    fn()
+                    continue
+                if t_frame is not None and t_frame <= t_ns:
+                    self._deliver_next()
+                    continue
+                break
+        finally:
+            self._flushing = was
+        self.now_ns = max(self.now_ns, t_ns)
+
+    def run_for(self, seconds: float) -> None:
+        self.run_until(self.now_ns + round(seconds * 1e9))
+
+    # ---- the wire ---------------------------------------------------------------------------
+    def frame_ns(self, msg: can.Message) -> int:
+        key = (msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_remote_frame)
+        ns = self._ns_cache.get(key)
+        if ns is None:
+            if len(self._ns_cache) > 4096:
+                self._ns_cache.clear()
+            ns = self._ns_cache[key] = frame_bits(*key) * 1_000_000_000 // self.bitrate
+        return ns
+
+    def submit(self, msg: can.Message, sender: InProcessBus | None) -> None:
+        self.offered_bits += self.frame_ns(msg) * self.bitrate // 1_000_000_000
+        if sender is not None:
+            if sender.tx_pending >= sender.tx_queue_len:
+                self.frames_refused += 1
+                raise can.CanOperationError(
+                    f"transmit buffer full ({sender.tx_queue_len} frames waiting for the bus)")
+            sender.tx_pending += 1
+        ready = self.now_ns
+        for rule in self.faults:
+            if rule.matches(msg):
+                rule.count -= 1
+                if rule.action == "drop":
+                    self.frames_dropped += 1
+                    return
+                if rule.action == "delay":
+                    ready += rule.delay_ns
+                elif rule.action == "corrupt":
+                    data = bytes(b ^ rule.xor[i % len(rule.xor)] for i, b in enumerate(msg.data))
+                    msg = _copy(msg, data)
+                break
+        heapq.heappush(self._pending, _Pending(ready, msg.arbitration_id, next(self._seq),
+                                               self.frame_ns(msg), msg, sender))
+        self._next = None
+        if not (self._delivering or self._flushing):
+            self.flush()
+
+    def flush(self) -> None:
+        """Deliver everything pending (and timers due meanwhile), advancing the clock.
+
+        Not re-entered: a frame sent by a timer or a listener while this runs just joins the
+        queue, so the wire keeps one timeline."""
+        if self._flushing:
+            return
+        self._flushing = True
+        try:
+            while self._pending:
+                t_frame = self._next_frame_end()
+                if self._timers and self._timers[0][0] < t_frame:
+                    t_timer, _, fn = heapq.heappop(self._timers)
+                    self.now_ns = max(self.now_ns, t_timer)
+                    fn()
+                    continue
+                self._deliver_next()
+        finally:
+            self._flushing = False
+
+    def _arbitrate(self) -> tuple[_Pending, int]:
+        """The frame that wins the bus next, and when it starts (cached until the pending
+        set changes)."""
+        if self._next is not None:
+            return self._next
+        pending = self._pending
+        if len(pending) == 1:
+            p = pending[0]
+            self._next = (p, max(self._bus_free_ns, p.ready_ns))
+            return self._next
+        start = max(self._bus_free_ns, pending[0].ready_ns)  # heap: [0] is the earliest ready
+        winner = min((p for p in pending if p.ready_ns <= start),
+                     key=lambda p: (p.arbitration_id, p.seq))
+        self._next = (winner, start)
+        return self._next
+
+    def _next_frame_end(self) -> int | None:
+        if not self._pending:
+            return None
+        winner, start = self._arbitrate()
+        return start + winner.duration_ns
+
+    def _deliver_next(self) -> None:
+        winner, start = self._arbitrate()
+        self._next = None
+        if self._pending[0] is winner:
+            heapq.heappop(self._pending)
+        else:
+            self._pending.remove(winner)
+            heapq.heapify(self._pending)
+        duration = winner.duration_ns
+        end = start + duration
+        if winner.sender is not None:
+            winner.sender.tx_pending -= 1
+        self._busy_ns += duration
+        self._bus_free_ns = end
+        self.now_ns = max(self.now_ns, end)
+        # The receivers get the sent Message itself, stamped (no copy: this is the hot path;
+        # a corrupted frame was copied at submit, so no sender's object is altered there).
+        msg = winner.msg
+        msg.timestamp = end * 1e-9
+        msg.channel = self.name
+        msg.is_rx = True
+        self.frames_delivered += 1
+        was = self._delivering
+        self._delivering = True
+        try:
+            for mon in self.monitors:
+                mon(msg)
+            for bus in self.buses:
+                if bus is not winner.sender or bus.receive_own_messages:
+                    bus._deliver(msg)
+        finally:
+            self._delivering = was
+
+    # ---- bus load ---------------------------------------------------------------------------
+    def bus_load(self) -> float:
+        """Fraction of the time since the last reset that the wire carried frames."""
+        elapsed = self.now_ns - self._load_since_ns
+        return self._busy_ns / elapsed if elapsed > 0 else 0.0
+
+    def offered_load(self) -> float:
+        """Bits submitted since the last reset over the bits the wire could carry."""
+        elapsed = self.now_ns - self._load_since_ns
+        return self.offered_bits * 1e9 / self.bitrate / elapsed if elapsed > 0 else 0.0
+
+    def reset_load(self) -> None:
+        self._busy_ns = 0
+        self.offered_bits = 0
+        self._load_since_ns = self.now_ns
+
+
+def _copy(msg: can.Message, data: bytes, **kw: Any) -> can.Message:
+    return can.Message(
+        timestamp=kw.get("timestamp", msg.timestamp), arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame, dlc=msg.dlc if msg.is_remote_frame else len(data),
+        data=data, channel=kw.get("channel", msg.channel), is_rx=True)
+
+
+class InProcessBus(can.BusABC):
+    """A python-can bus on a :class:`VirtualCanChannel`."""
+
+    def __init__(self, channel: Any = "inproc0", bitrate: int = 1_000_000,
+                 receive_own_messages: bool = False, tx_queue_len: int = 64,
+                 **kwargs: Any) -> None:
+        self.tx_queue_len = tx_queue_len  # frames that may wait for the bus, as a controller's
+        self.tx_pending = 0
+        self.channel_info = f"in-process CAN channel {channel!r}"
+        self.wire = get_channel(str(channel), bitrate)
+        self.receive_own_messages = receive_own_messages
+        self._queue: deque[can.Message] = deque()
+        self._listeners: list[Listener] = []
+        self.wire.buses.append(self)
+        super().__init__(channel=channel, **kwargs)
+
+    def add_listener(self, fn: Listener) -> None:
+        """Call ``fn(msg)`` synchronously for each frame delivered to this bus."""
+        self._listeners.append(fn)
+
+    def _deliver(self, msg: can.Message) -> None:
+        if not self._matches_filters(msg):
+            return
+        if self._listeners:
+            for fn in self._listeners:
+                fn(msg)
+        else:
+            self._queue.append(msg)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if not self.wire:
+            raise can.CanOperationError("bus is shut down")
+        self.wire.submit(msg, self)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self._queue:
+            return self._queue.popleft(), True
+        return None, True
+
+    def shutdown(self) -> None:
+        if self in self.wire.buses:
+            self.wire.buses.remove(self)
+        super().shutdown()
+
+    @staticmethod
+    def _detect_available_configs() -> list[dict[str, Any]]:
+        return [{"interface": "inproc", "channel": name} for name in _CHANNELS]
+
+
+class CandumpWriter:
+    """Writes every frame on a channel in can-utils' ``candump -L`` format (absolute stamps)."""
+
+    def __init__(self, path: str | Path, channel_name: str = "vcan0") -> None:
+        self._f = Path(path).open("w")  # noqa: SIM115 - closed by close()
+        self.name = channel_name
+
+    def __call__(self, msg: can.Message) -> None:
+        self._f.write(candump_line(msg, self.name) + "\n")
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def candump_line(msg: can.Message, channel: str = "vcan0") -> str:
+    """One ``candump -L`` line: ``(SSSSSSSSSS.UUUUUU) chan ID#DATA``, as can-utils writes it."""
+    us = round(msg.timestamp * 1e6)
+    ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
+    body = f"R{msg.dlc if msg.dlc else ''}" if msg.is_remote_frame else bytes(msg.data).hex().upper()
+    return f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {channel} {ident}#{body}"

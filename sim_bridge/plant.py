@@ -1,0 +1,127 @@
+"""The MuJoCo plant: the arm's dynamics behind each drive's joint port.
+
+Each drive sees its joint through a :class:`MujocoJointPort` (firmware_model's four-signal
+port): the encoder position quantised to the encoder's resolution, the joint velocity, a torque
+(force) command written to the joint's motor, and a brake output. A brake is modelled by the
+joint's Coulomb friction: while it is applied the joint's ``frictionloss`` is raised to the
+brake's holding torque, so the joint locks against any load below it and slips above it; when
+released the model's own friction returns. :meth:`MujocoPlant.step` advances the physics at the
+model's timestep.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """What the plant needs of a joint: its name in the model, encoder resolution, brake."""
+
+    name: str
+    counts_per_unit: float
+    brake_holding: float
+
+
+class MujocoJointPort:
+    """One joint as its drive sees it (implements ``firmware_model.port.JointPort``)."""
+
+    def __init__(self, plant: MujocoPlant, index: int) -> None:
+        self._plant = plant
+        self._i = index
+        self._qadr = int(plant.model.jnt_qposadr[plant.joint_ids[index]])
+        self._dof = int(plant.model.jnt_dofadr[plant.joint_ids[index]])
+        self._act = plant.actuator_ids[index]
+        # MjData's arrays are views on fixed buffers: keep them (the port is read every tick)
+        self._qpos, self._qvel, self._ctrl = plant.data.qpos, plant.data.qvel, plant.data.ctrl
+        self.set_resolution(plant.specs[index].counts_per_unit)
+
+    def set_resolution(self, counts_per_unit: float) -> None:
+        """Encoder counts per unit; positions are reported to this quantum."""
+        self._quantum = 1.0 / counts_per_unit
+
+    def position(self) -> float:
+        q = self._qpos.item(self._qadr)
+        return math.floor(q / self._quantum + 0.5) * self._quantum
+
+    def velocity(self) -> float:
+        return self._qvel.item(self._dof)
+
+    def set_torque(self, torque: float) -> None:
+        self._ctrl[self._act] = torque
+
+    def set_brake(self, engaged: bool) -> None:
+        self._plant.set_brake(self._i, engaged)
+
+
+class MujocoPlant:
+    def __init__(self, model_path: str | Path, joints: Sequence[JointSpec]) -> None:
+        self.model = mujoco.MjModel.from_xml_path(str(model_path))
+        self.data = mujoco.MjData(self.model)
+        self.specs = list(joints)
+        self.timestep = float(self.model.opt.timestep)
+        self.joint_ids: list[int] = []
+        self.actuator_ids: list[int] = []
+        for spec in self.specs:
+            jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, spec.name)
+            if jid < 0:
+                raise ValueError(f"joint {spec.name!r} is not in the model {model_path}")
+            acts = [a for a in range(self.model.nu)
+                    if self.model.actuator_trnid[a, 0] == jid
+                    and self.model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
+            if len(acts) != 1:
+                raise ValueError(f"joint {spec.name!r} needs exactly one motor in the model")
+            self.joint_ids.append(jid)
+            self.actuator_ids.append(acts[0])
+        dofs = [int(self.model.jnt_dofadr[j]) for j in self.joint_ids]
+        self._dofs = np.array(dofs)
+        self._free_friction = self.model.dof_frictionloss[self._dofs].copy()
+        self._holding = np.array([s.brake_holding for s in self.specs])
+        self.brakes = np.ones(len(self.specs), dtype=bool)
+        self.model.dof_frictionloss[self._dofs] = np.maximum(self._free_friction, self._holding)
+        self.ports = [MujocoJointPort(self, i) for i in range(len(self.specs))]
+        mujoco.mj_forward(self.model, self.data)
+
+    def is_prismatic(self, index: int) -> bool:
+        return self.model.jnt_type[self.joint_ids[index]] == mujoco.mjtJoint.mjJNT_SLIDE
+
+    def joint_range(self, index: int) -> tuple[float, float]:
+        lo, hi = self.model.jnt_range[self.joint_ids[index]]
+        return float(lo), float(hi)
+
+    def set_brake(self, index: int, engaged: bool) -> None:
+        if self.brakes[index] == engaged:
+            return
+        self.brakes[index] = engaged
+        dof = self._dofs[index]
+        self.model.dof_frictionloss[dof] = (max(self._free_friction[index],
+                                                self._holding[index])
+                                            if engaged else self._free_friction[index])
+
+    def step(self, dt: float) -> None:
+        """Advance the physics by ``dt`` (a whole number of model timesteps)."""
+        n = max(1, round(dt / self.timestep))
+        if n == 1:
+            mujoco.mj_step(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+
+    @property
+    def qpos(self) -> np.ndarray:
+        return np.array([self.data.qpos[self.model.jnt_qposadr[j]] for j in self.joint_ids])
+
+    @property
+    def qvel(self) -> np.ndarray:
+        return np.array([self.data.qvel[self.model.jnt_dofadr[j]] for j in self.joint_ids])
+
+    def set_qpos(self, q: Sequence[float]) -> None:
+        for j, v in zip(self.joint_ids, q, strict=True):
+            self.data.qpos[self.model.jnt_qposadr[j]] = v
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)

@@ -1,0 +1,245 @@
+"""The rack: N simulated drive nodes and one MuJoCo plant on one bus connection.
+
+One bus connection for all nodes (python-can's virtual bus copies every frame to every other
+bus object, so one per node would cost N-fold), with frames dispatched by COB-ID through a
+routing table rebuilt whenever a node's PDO configuration changes.
+
+Time: the rack runs in lockstep with the bus's SYNC. On each SYNC every node applies its latched
+RPDOs and sends its synchronous TPDOs (sampled at the SYNC), then the plant and the nodes'
+servos advance by one SYNC period at the servo rate. While no SYNC comes (before the first, or
+``sync_timeout_periods`` after the last) the rack free-runs at the servo rate on the clock it is
+given, so brakes, heartbeats and timeouts still progress; a node with SYNC monitoring on
+(0x1006) then faults, as a real drive does when its master stops.
+
+The clock is a function returning microseconds: the in-process channel's virtual time for the
+embedded default, ``time.monotonic`` for real time (``hal-sim``).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import can
+
+from firmware_model.cia402 import Command
+from firmware_model.node import ServoNode
+from sim_bridge.config import JointConfig, RackConfig
+from sim_bridge.inproc_bus import VirtualCanChannel
+from sim_bridge.plant import JointSpec, MujocoPlant
+
+logger = logging.getLogger(__name__)
+
+Clock = Callable[[], int]
+
+
+def commissioning(jc: JointConfig, cpu: float, prismatic: bool, lo: float, hi: float,
+                  master_node_id: int | None) -> list[tuple[int, int, object]]:
+    """The ordered parameter writes that configure one drive for its joint."""
+    m = jc.warning_margin
+    if hi - lo <= 2 * m:
+        raise ValueError(f"joint {jc.name}: warning margin {m} leaves no room inside "
+                         f"its range [{lo}, {hi}]")
+    rated_mnm = max(1, round(jc.max_torque / 3.0 * 1000.0))
+    speed = 0.3 if prismatic else 1.0
+    w: list[tuple[int, int, object]] = [
+        (0x2010, 1, cpu), (0x2010, 2, int(prismatic)),
+        (0x608F, 1, jc.encoder_counts), (0x608F, 2, 1),
+        (0x6076, 0, rated_mnm), (0x6072, 0, 3000),
+        (0x2400, 1, jc.gains.kp), (0x2400, 2, jc.gains.kd), (0x2400, 3, jc.gains.ki),
+        (0x2400, 4, jc.gains.integral_limit),
+        # widen the tracks first so that every intermediate write stays ordered
+        (0x2500, 1, -1e9), (0x2500, 4, 1e9),
+        (0x2500, 2, lo + m), (0x2500, 3, hi - m), (0x2500, 1, lo), (0x2500, 4, hi),
+        (0x607D, 2, 0x7FFFFFFF), (0x607D, 1, round(lo * cpu)), (0x607D, 2, round(hi * cpu)),
+        (0x2600, 1, jc.brake.release_ms), (0x2600, 2, jc.brake.engage_ms),
+        (0x6065, 0, round(0.1 * cpu)), (0x6067, 0, max(1, round(0.002 * cpu))),
+        (0x2610, 0, max(1, round(0.005 * cpu))),
+        (0x6081, 0, round(speed * cpu)), (0x6083, 0, round(2 * speed * cpu)),
+        (0x6084, 0, round(2 * speed * cpu)), (0x6085, 0, round(8 * speed * cpu)),
+    ]
+    if master_node_id is not None:
+        w.append((0x1016, 1, 0))  # the master configures the time; only the id is known here
+    return w
+
+
+class Rack:
+    def __init__(self, config: RackConfig, bus: can.BusABC, clock: Clock) -> None:
+        self.config = config
+        self.bus = bus
+        self.clock = clock
+        self.servo_us = config.servo_period_us
+        specs = []
+        for jc in config.joints:
+            specs.append(JointSpec(jc.name, 1.0, jc.brake.holding))
+        self.plant = MujocoPlant(config.model, specs)
+        self.nodes: list[ServoNode] = []
+        for i, jc in enumerate(config.joints):
+            prismatic = self.plant.is_prismatic(i)
+            if prismatic and jc.lead is None:
+                raise ValueError(f"joint {jc.name} is prismatic: it needs 'lead'")
+            if not prismatic and jc.gear is None:
+                raise ValueError(f"joint {jc.name} is revolute: it needs 'gear'")
+            cpu = jc.counts_per_unit(prismatic)
+            self.plant.ports[i].set_resolution(cpu)
+            lo, hi = self.plant.joint_range(i)
+            node = ServoNode(jc.node_id, self.plant.ports[i], self._transmit,
+                             servo_period_us=self.servo_us,
+                             stored=commissioning(jc, cpu, prismatic, lo, hi,
+                                                  config.master_node_id))
+            self.nodes.append(node)
+        self._routes: dict[int, list[ServoNode]] = {}
+        self._route_key = -1
+        self.time_us = clock()
+        self.last_sync_us: int | None = None
+        self.syncs = 0
+        self.free_running = True
+        self.frames_in = 0
+        self._state_log: dict[int, tuple] = {}
+        self.on_state_change: Callable[[ServoNode, str], None] | None = None
+
+    # ---- bus side ---------------------------------------------------------------------------
+    def _transmit(self, can_id: int, data: bytes) -> None:
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        except can.CanError as exc:  # a lost frame, as on a real controller; said once
+            self.send_errors += 1
+            if self.send_errors == 1 or self.send_errors % 1000 == 0:
+                logger.warning("send 0x%03X failed (%d so far): %s", can_id, self.send_errors,
+                               exc)
+
+    send_errors = 0
+
+    def power_on(self) -> None:
+        for node in self.nodes:
+            node.now_us = self.time_us
+            node.power_on()
+
+    def _routing(self) -> dict[int, list[ServoNode]]:
+        for n in self.nodes:
+            if n.pdo._dirty:
+                n.pdo.compile()
+        key = sum(n.pdo.version for n in self.nodes)  # versions only grow: the sum tells
+        if key != self._route_key:
+            routes: dict[int, list[ServoNode]] = {}
+            for n in self.nodes:
+                n.pdo.compile()
+                for cob in (0x600 + n.id, *n.pdo.rx_by_cob):
+                    routes.setdefault(cob, []).append(n)
+            self._routes = routes
+            self._route_key = key
+        return self._routes
+
+    def on_message(self, msg: can.Message) -> None:
+        """Every frame the rack's bus connection receives."""
+        if msg.is_error_frame or msg.is_extended_id:
+            return
+        self.frames_in += 1
+        can_id = msg.arbitration_id
+        data = bytes(msg.data)
+        if can_id == self.nodes[0].sync_cob_id and not msg.is_remote_frame and len(data) <= 1:
+            self._sync(data)
+            return
+        self.poll()
+        if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in (
+                n.sync_cob_id for n in self.nodes):
+            for n in self.nodes:
+                n.on_frame(can_id, data, msg.is_remote_frame)
+        else:
+            for n in self._routing().get(can_id, ()):
+                n.on_frame(can_id, data, msg.is_remote_frame)
+        self._report_states()
+
+    # ---- time -------------------------------------------------------------------------------
+    def expected_sync_period_us(self) -> int:
+        p = self.nodes[0].sync_period_us
+        return p if p else self.config.sync_period_us
+
+    def _tick(self) -> None:
+        self.time_us += self.servo_us
+        for n in self.nodes:
+            n.tick()
+        self.plant.step(self.servo_us * 1e-6)
+
+    def _catch_up(self, now_us: int) -> None:
+        while self.time_us + self.servo_us <= now_us:
+            self._tick()
+
+    def poll(self) -> None:
+        """Free-run when SYNC is absent; call often (the rack's timer or receive loop)."""
+        now = self.clock()
+        period = self.expected_sync_period_us()
+        if self.last_sync_us is not None and \
+                now - self.last_sync_us <= period * self.config.sync_timeout_periods:
+            return  # SYNC-locked: time moves on each SYNC
+        if not self.free_running:
+            self.free_running = True
+            logger.warning("SYNC lost: free-running at the servo rate")
+        self._catch_up(now)
+        self._report_states()
+
+    def attach_virtual(self, channel: VirtualCanChannel) -> None:
+        """Run on an in-process channel's virtual clock: free-run by timers while SYNC is
+        absent, and set a watchdog after each SYNC instead of polling every servo period."""
+        self._channel = channel
+        self._arm_free_run()
+
+    _channel: VirtualCanChannel | None = None
+    _free_run_armed = False
+
+    def _arm_free_run(self) -> None:
+        ch = self._channel
+        if ch is None or self._free_run_armed:
+            return
+        self._free_run_armed = True
+        if self.last_sync_us is None or self.free_running:
+            ch.call_at((self.time_us + self.servo_us) * 1000, self._free_run_tick)
+        else:
+            period = self.expected_sync_period_us()
+            deadline = self.last_sync_us + round(period * self.config.sync_timeout_periods)
+            ch.call_at((deadline + 1) * 1000, self._free_run_tick)
+
+    def _free_run_tick(self) -> None:
+        self._free_run_armed = False
+        self.poll()
+        self._arm_free_run()
+
+    def _sync(self, data: bytes) -> None:
+        now = self.clock()
+        if self.free_running or self.last_sync_us is None:
+            self._catch_up(now)
+            self.time_us = max(self.time_us, now - self.servo_us)
+        self.free_running = False
+        self.last_sync_us = now
+        self.syncs += 1
+        for n in self.nodes:
+            n.sync_received()
+        for n in self.nodes:
+            n.transmit_sync_pdos()
+        target = now + self.expected_sync_period_us()
+        while self.time_us + self.servo_us <= target:
+            self._tick()
+        self._report_states()
+        if self._channel is not None and not self._free_run_armed:
+            self._arm_free_run()
+
+    def _report_states(self) -> None:
+        if self.on_state_change is None:
+            return
+        for n in self.nodes:
+            d = n.drive
+            st = (n.nmt.state, d.sm.state, d.brake.is_closed, d.error_code)
+            if self._state_log.get(n.id) != st:
+                self._state_log[n.id] = st
+                brake = "applied" if d.brake.is_closed else "open"
+                self.on_state_change(n, f"NMT {n.nmt.state.name}, {d.sm.state.name}, "
+                                        f"brake {brake}"
+                                     + (f", error 0x{d.error_code:04X}" if d.error_code else ""))
+
+    def close_brakes(self) -> None:
+        """Leave safely: every drive disables voltage (holding while its brake closes)."""
+        for n in self.nodes:
+            n.drive.local_command(Command.DISABLE_VOLTAGE)
+        for _ in range(max(n.drive.brake.engage_delay_us for n in self.nodes)
+                       // self.servo_us + 5):
+            self._tick()
