@@ -16,6 +16,7 @@ Run:  python bench/bench_rack.py [--seconds 5] [--repeat 3]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import math
@@ -81,10 +82,8 @@ def run_case(sync_us: int, seconds: float, fitted: bool = False) -> dict:
     def sync() -> None:
         t = k[0] * sync_us * 1e-6
         k[0] += 1
-        try:
+        with contextlib.suppress(can.CanError):
             host.send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
-        except can.CanError:
-            pass
         for i, n in enumerate(rack.nodes):
             target = base[i] + 0.05 * math.sin(2 * math.pi * 0.5 * t + i)
             data = struct.pack("<i" if fitted else "<ih", round(target * counts[i]),

@@ -11,7 +11,8 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81"/>
   <default>
-    <joint limited="true"/>
+    <!-- stiff dry friction: a closed brake (frictionloss = holding torque) barely creeps -->
+    <joint limited="true" solreffriction="0.002 1" solimpfriction="0.99 0.999 0.001"/>
     <geom contype="0" conaffinity="0" rgba="0.7 0.7 0.75 1"/>
     <motor ctrllimited="true"/>
   </default>

@@ -39,7 +39,7 @@ joints:
     warning_margin: 0.1
     max_torque: 20
     brake: {holding: 10, release_ms: 20, engage_ms: 20}
-    gains: {kp: 16, kd: 1.2, ki: 160, integral_limit: 5}
+    gains: {kp: 60, kd: 2.5, ki: 600, integral_limit: 5}
   - name: j5_wrist_pitch
     node_id: 5
     encoder_counts: 16384
@@ -47,7 +47,7 @@ joints:
     warning_margin: 0.1
     max_torque: 20
     brake: {holding: 10, release_ms: 20, engage_ms: 20}
-    gains: {kp: 25, kd: 2.0, ki: 250, integral_limit: 5}
+    gains: {kp: 100, kd: 4.0, ki: 1000, integral_limit: 5}
   - name: j6_tool_roll
     node_id: 6
     encoder_counts: 16384
@@ -55,4 +55,4 @@ joints:
     warning_margin: 0.1
     max_torque: 10
     brake: {holding: 5, release_ms: 20, engage_ms: 20}
-    gains: {kp: 7, kd: 0.5, ki: 70, integral_limit: 2}
+    gains: {kp: 30, kd: 1.1, ki: 300, integral_limit: 2}

@@ -372,5 +372,8 @@ def candump_line(msg: can.Message, channel: str = "vcan0") -> str:
     """One ``candump -L`` line: ``(SSSSSSSSSS.UUUUUU) chan ID#DATA``, as can-utils writes it."""
     us = round(msg.timestamp * 1e6)
     ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
-    body = f"R{msg.dlc if msg.dlc else ''}" if msg.is_remote_frame else bytes(msg.data).hex().upper()
+    if msg.is_remote_frame:
+        body = f"R{msg.dlc if msg.dlc else ''}"
+    else:
+        body = bytes(msg.data).hex().upper()
     return f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {channel} {ident}#{body}"

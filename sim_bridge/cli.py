@@ -1,0 +1,117 @@
+"""``hal-sim``: the rack of simulated CiA 402 drives and the MuJoCo arm, on a CAN bus, in real
+time, until stopped.
+
+    hal-sim --interface socketcan --channel vcan0            # separate processes on vcan0
+    hal-sim --config configs/stanford_arm.yaml --interface inproc --channel arm
+
+It powers the drives on (each sends its boot-up message), then serves the bus: the rack steps
+its plant on each SYNC it receives and free-runs at the servo rate while there is none. It logs
+every node's state changes (NMT, CiA 402 state, brake, error code). Ctrl-C (or SIGTERM) makes
+every drive disable voltage, holding while its brake closes, and then leaves cleanly. A bad
+argument or configuration is refused with a one-line reason and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+
+import can
+
+from sim_bridge.config import ConfigError, load_rack_config
+from sim_bridge.inproc_bus import InProcessBus
+from sim_bridge.rack import Rack
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "stanford_arm.yaml"
+log = logging.getLogger("hal-sim")
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="hal-sim", description=__doc__.splitlines()[0])
+    ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="rack YAML")
+    ap.add_argument("--interface", default="socketcan", help="python-can interface")
+    ap.add_argument("--channel", default="vcan0", help="python-can channel")
+    ap.add_argument("--bitrate", type=int, default=None, help="override the config's bitrate")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="stop by itself after this many seconds (as on Ctrl-C)")
+    ap.add_argument("--log-level", default="INFO",
+                    choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
+                        format="%(asctime)s hal-sim %(message)s")
+    try:
+        cfg = load_rack_config(args.config)
+    except ConfigError as exc:
+        print(f"hal-sim: {exc}", file=sys.stderr)
+        return 2
+    bitrate = args.bitrate or cfg.bitrate
+    try:
+        bus = can.Bus(interface=args.interface, channel=args.channel, bitrate=bitrate)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+        print(f"hal-sim: cannot open {args.interface} channel {args.channel}: {exc}",
+              file=sys.stderr)
+        return 2
+    wire = bus.wire if isinstance(bus, InProcessBus) else None
+    t0 = time.monotonic()
+
+    def wall_us() -> int:
+        return round((time.monotonic() - t0) * 1e6)
+
+    clock = (lambda: wire.now_ns // 1000) if wire is not None else wall_us
+    try:
+        rack = Rack(cfg, bus, clock)
+    except ValueError as exc:
+        print(f"hal-sim: {args.config}: {exc}", file=sys.stderr)
+        bus.shutdown()
+        return 2
+    names = {jc.node_id: jc.name for jc in cfg.joints}
+    rack.on_state_change = lambda node, what: log.info("node %d (%s): %s", node.id,
+                                                       names[node.id], what)
+    stop = []
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.append(signum)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    log.info("%d drives on %s %s at %d bit/s, servo %d us; Ctrl-C stops",
+             len(rack.nodes), args.interface, args.channel, bitrate, cfg.servo_period_us)
+    period_s = cfg.servo_period_us * 1e-6
+    if wire is not None:
+        bus.add_listener(rack.on_message)
+        rack.attach_virtual(wire)
+    rack.power_on()
+    try:
+        while not stop:
+            if args.duration is not None and time.monotonic() - t0 >= args.duration:
+                break
+            if wire is not None:  # the in-process bus, paced to the wall clock
+                wire.run_until(round((time.monotonic() - t0) * 1e9))
+                time.sleep(period_s)
+                continue
+            msg = bus.recv(timeout=period_s)
+            if msg is not None:
+                rack.on_message(msg)
+            else:
+                rack.poll()
+    except can.CanError as exc:
+        log.error("bus error: %s", exc)
+    finally:
+        log.info("stopping: closing brakes")
+        rack.close_brakes()
+        log.info("brakes applied on %d drives; %d SYNCs and %d frames served",
+                 sum(n.drive.brake.is_closed for n in rack.nodes), rack.syncs, rack.frames_in)
+        bus.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

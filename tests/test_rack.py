@@ -1,0 +1,212 @@
+"""The rack on the MuJoCo arm, in virtual time on the in-process bus: six joints tracking in
+CSP, brakes holding and letting go, SYNC lockstep and SYNC loss, byte-identical candump logs."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import canopen
+import numpy as np
+import pytest
+
+from firmware_model import DEFAULT_EDS
+from firmware_model.cia402 import State
+from sim_bridge.config import ConfigError, load_rack_config
+from sim_bridge.embedded import DEFAULT_CONFIG, EmbeddedArm
+from sim_bridge.plant import JointSpec, MujocoPlant
+
+SYNC_US = 10_000
+
+
+class Host:
+    """A small master on the host connection: canopen for SDO, raw frames for SYNC/RPDO."""
+
+    def __init__(self, arm: EmbeddedArm) -> None:
+        self.arm = arm
+        self.net = canopen.Network(arm.host_bus)
+        arm.host_bus.add_listener(
+            lambda m: self.net.notify(m.arbitration_id, m.data, m.timestamp))
+        self.nodes = [self.net.add_node(canopen.RemoteNode(n.id, str(DEFAULT_EDS)))
+                      for n in arm.nodes]
+        self.cpu = [n.drive.params.counts_per_unit for n in arm.nodes]
+
+    def send(self, can_id: int, data: bytes) -> None:
+        import can
+        self.arm.host_bus.send(can.Message(arbitration_id=can_id, data=data,
+                                           is_extended_id=False))
+
+    def enable_csp(self) -> None:
+        self.net.nmt.state = "OPERATIONAL"
+        for n in self.nodes:
+            n.sdo[0x6060].raw = 8
+            n.sdo[0x607A].raw = n.sdo[0x6064].raw
+            n.sdo[0x1006].raw = SYNC_US
+        for cw in (0x06, 0x07, 0x0F):
+            for n in self.nodes:
+                n.sdo[0x6040].raw = cw
+
+    def cycle(self, targets: list[float]) -> None:
+        """One SYNC period: targets by RPDO2 (latched), SYNC, then the period runs."""
+        for n, q, cpu in zip(self.nodes, targets, self.cpu, strict=True):
+            self.send(0x300 + n.id, struct.pack("<ih", round(q * cpu), 0))
+        self.send(0x080, b"")
+        self.arm.run_for(SYNC_US * 1e-6)
+
+
+def quintic(q0, q1, s):
+    s = min(max(s, 0.0), 1.0)
+    return q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+
+@pytest.fixture
+def arm():
+    a = EmbeddedArm()
+    yield a
+    a.close()
+
+
+def test_six_joints_track_a_trajectory_in_csp(arm):
+    host = Host(arm)
+    host.enable_csp()
+    for _ in range(10):  # brakes open (40 ms), holding where they are
+        host.cycle(list(arm.plant.qpos))
+    q0 = arm.plant.qpos.copy()
+    q1 = q0 + np.array([0.6, 0.4, 0.25, 0.8, -0.6, 1.0])
+    duration = 1.5
+    worst = np.zeros(6)
+    n = int(duration / (SYNC_US * 1e-6)) + 50
+    for k in range(n):
+        t = k * SYNC_US * 1e-6
+        target = [quintic(a, b, t / duration) for a, b in zip(q0, q1, strict=True)]
+        host.cycle(target)
+        # the target latched at this SYNC is reached over the next interpolation period
+        err = np.abs(arm.plant.qpos - np.array(target))
+        worst = np.maximum(worst, err)
+    final = np.abs(arm.plant.qpos - q1)
+    assert all(n.drive.sm.state == State.OPERATION_ENABLED for n in arm.nodes)
+    # stated tracking error: 0.03 rad (revolute) / 10 mm (boom) along the whole move
+    assert worst[[0, 1, 3, 4, 5]].max() < 0.03, worst
+    assert worst[2] < 0.010, worst
+    assert final.max() < 0.003, final
+
+
+def test_closed_brakes_hold_the_unpowered_arm_and_open_brakes_let_it_fall():
+    cfg = load_rack_config(DEFAULT_CONFIG)
+    specs = [JointSpec(j.name, 1e6, j.brake.holding) for j in cfg.joints]
+    plant = MujocoPlant(cfg.model, specs)
+    plant.set_qpos([0.0, 0.3, 0.4, 0.0, 0.5, 0.0])
+    q_start = plant.qpos.copy()
+    for _ in range(2000):
+        plant.step(0.001)
+    assert np.abs(plant.qpos - q_start).max() < 2e-3  # held (friction-constraint creep only)
+    for i in range(6):
+        plant.set_brake(i, False)
+    for _ in range(1000):
+        plant.step(0.001)
+    assert plant.qpos[1] > q_start[1] + 0.3  # the shoulder falls (boom tips down)
+
+
+def test_a_brake_slips_when_the_load_exceeds_its_holding_torque():
+    cfg = load_rack_config(DEFAULT_CONFIG)
+    specs = [JointSpec(j.name, 1e6, 20.0 if j.name == "j2_shoulder" else j.brake.holding)
+             for j in cfg.joints]
+    plant = MujocoPlant(cfg.model, specs)
+    plant.set_qpos([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])  # about 70 N m of gravity on the shoulder
+    for _ in range(1000):
+        plant.step(0.001)
+    assert plant.qpos[1] > 0.2
+
+
+def test_drives_in_switch_on_disabled_keep_the_arm_on_its_brakes(arm):
+    arm.plant.set_qpos([0.0, 0.3, 0.4, 0.0, 0.5, 0.0])
+    q = arm.plant.qpos.copy()
+    arm.run_for(2.0)  # no SYNC: the rack free-runs; all brakes applied
+    assert np.abs(arm.plant.qpos - q).max() < 2e-3
+    assert all(n.drive.brake.is_closed for n in arm.nodes)
+
+
+def test_lockstep_tpdo_carries_the_position_at_the_sync(arm):
+    host = Host(arm)
+    host.net.nmt.state = "OPERATIONAL"
+    seen = []
+    arm.host_bus.add_listener(lambda m: seen.append(m) if m.arbitration_id == 0x182 else None)
+    arm.plant.set_qpos([0.0, 0.25, 0.0, 0.0, 0.0, 0.0])
+    arm.run_for(0.003)  # free-running: the drives measure the new position at their ticks
+    host.send(0x080, b"")
+    assert len(seen) == 1  # TPDO1 of node 2 answered the SYNC at once
+    sw, pos, _mode = struct.unpack("<HiB", bytes(seen[0].data))
+    assert abs(pos - 0.25 * host.cpu[1]) < 1e-4 * host.cpu[1]  # (brake creep only)
+    assert sw & 0x4F == 0x40 and sw & 0x200  # switch on disabled, remote
+
+
+def test_sync_loss_faults_the_drives_and_closes_the_brakes(arm):
+    host = Host(arm)
+    host.enable_csp()
+    for _ in range(20):
+        host.cycle(list(arm.plant.qpos))
+    assert all(n.drive.sm.state == State.OPERATION_ENABLED for n in arm.nodes)
+    emcy = []
+    arm.host_bus.add_listener(lambda m: emcy.append(m) if 0x81 <= m.arbitration_id <= 0x86
+                              else None)
+    arm.run_for(0.5)  # the master stops sending SYNC
+    assert all(n.drive.sm.state == State.FAULT for n in arm.nodes)
+    assert all(n.drive.brake.is_closed for n in arm.nodes)
+    assert {struct.unpack_from("<H", bytes(m.data))[0] for m in emcy} == {0xFF10}
+
+
+def test_remapped_rpdo_is_routed(arm):
+    host = Host(arm)
+    n = host.nodes[0]
+    n.sdo[0x1400][1].raw = 0x80000000 | 0x201
+    n.sdo[0x1400][1].raw = 0x250  # RPDO1 moved to another COB-ID
+    host.net.nmt.state = "OPERATIONAL"
+    host.send(0x250, struct.pack("<Hb", 0x06, 0))
+    arm.run_for(0.01)
+    assert arm.nodes[0].drive.sm.state == State.READY_TO_SWITCH_ON
+    assert arm.nodes[1].drive.sm.state == State.SWITCH_ON_DISABLED
+
+
+def _scripted_run(path) -> None:
+    with EmbeddedArm(candump=path) as arm:
+        host = Host(arm)
+        host.enable_csp()
+        q0 = arm.plant.qpos.copy()
+        for k in range(60):
+            host.cycle([q + 0.2 * math.sin(k * 0.05) for q in q0])
+
+
+def test_the_same_run_twice_gives_byte_identical_candump_logs(tmp_path):
+    a, b = tmp_path / "a.log", tmp_path / "b.log"
+    _scripted_run(a)
+    _scripted_run(b)
+    assert a.read_bytes() == b.read_bytes()
+    lines = a.read_text().splitlines()
+    assert len(lines) > 800
+    assert lines[0].startswith("(0000000000.") and " vcan0 701#00" in lines[0]
+
+
+@pytest.mark.parametrize(("patch", "key"), [
+    ("joints: 5", "joints"),
+    ("model: nowhere.xml", "model"),
+    ("bus: {sync_period_us: 1500}", "bus.sync_period_us"),
+])
+def test_config_errors_name_file_key_and_reason(tmp_path, patch, key):
+    text = (DEFAULT_CONFIG.read_text() + "\n" + patch + "\n")
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    (tmp_path / "stanford_arm.xml").write_text((DEFAULT_CONFIG.parent / "stanford_arm.xml")
+                                               .read_text())
+    with pytest.raises(ConfigError) as err:
+        load_rack_config(p)
+    assert err.value.key == key and str(p) in str(err.value)
+
+
+def test_duplicate_node_ids_are_refused(tmp_path):
+    text = DEFAULT_CONFIG.read_text().replace("node_id: 2", "node_id: 1")
+    p = tmp_path / "dup.yaml"
+    p.write_text(text)
+    (tmp_path / "stanford_arm.xml").write_text((DEFAULT_CONFIG.parent / "stanford_arm.xml")
+                                               .read_text())
+    with pytest.raises(ConfigError, match=r"joints\[1\]\.node_id: node id 1 is used twice"):
+        load_rack_config(p)
