@@ -88,11 +88,9 @@ def run_case(sync_us: int, seconds: float, fitted: bool = False) -> dict:
             target = base[i] + 0.05 * math.sin(2 * math.pi * 0.5 * t + i)
             data = struct.pack("<i" if fitted else "<ih", round(target * counts[i]),
                                *(() if fitted else (0,)))
-            try:
+            with contextlib.suppress(can.CanError):  # saturated bus: transmit queue full
                 host.send(can.Message(arbitration_id=0x300 + n.id, is_extended_id=False,
                                       data=data))
-            except can.CanError:
-                pass  # saturated bus: the host's transmit queue is full
 
     wire.call_every(sync_us * 1000, sync)
     wire.run_for(0.2)  # brakes open, motion under way
@@ -147,7 +145,7 @@ def main() -> None:
     out = {"benchmark": "rack in virtual time, 6 joints, 1 kHz servo and physics",
            "repeat": args.repeat, "simulated_s_per_case": args.seconds,
            "bare_mj_step_real_time_factor": round(bare_rtf, 1), "cases": []}
-    for sync_us, runs in cases.items():
+    for runs in cases.values():
         rtf = statistics.median(r["real_time_factor"] for r in runs)
         best = dict(runs[0])
         best["real_time_factor"] = rtf
