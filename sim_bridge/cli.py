@@ -47,6 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s hal-sim %(message)s")
+    logging.getLogger("canopen").setLevel(logging.WARNING)  # its SDO server chats at INFO
+    logging.getLogger("can").setLevel(logging.WARNING)
     try:
         cfg = load_rack_config(args.config)
     except ConfigError as exc:
@@ -107,8 +109,11 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         log.info("stopping: closing brakes")
         rack.close_brakes()
-        log.info("brakes applied on %d drives; %d SYNCs and %d frames served",
-                 sum(n.drive.brake.is_closed for n in rack.nodes), rack.syncs, rack.frames_in)
+        log.info("brakes applied on %d drives; %d SYNCs and %d frames served; simulated "
+                 "%.2f s in %.2f s; %d ticks dropped to keep up",
+                 sum(n.drive.brake.is_closed for n in rack.nodes), rack.syncs, rack.frames_in,
+                 rack.time_us * 1e-6 - rack.started_us * 1e-6, time.monotonic() - t0,
+                 rack.dropped_ticks)
         bus.shutdown()
     return 0
 

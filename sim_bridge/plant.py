@@ -12,12 +12,28 @@ model's timestep.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
+
+def _quiet_timers_where_clocks_are_slow() -> None:
+    """MuJoCo reads the clock about 34 times per mj_step for its profiling timers. Where
+    clock_gettime is a real system call (User-Mode Linux has no vDSO: about 60 us each) that
+    makes a 1 ms step cost 2 ms; there the timers get a constant clock instead (they are
+    diagnostics only). Elsewhere nothing changes."""
+    t0 = time.perf_counter()
+    for _ in range(200):
+        time.monotonic()
+    if (time.perf_counter() - t0) / 200 > 2e-6:
+        mujoco.set_mjcb_time(lambda: 0.0)
+
+
+_quiet_timers_where_clocks_are_slow()
 
 
 @dataclass(frozen=True)

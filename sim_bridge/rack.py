@@ -111,9 +111,14 @@ class Rack:
     send_errors = 0
 
     def power_on(self) -> None:
+        self.time_us = self.started_us = self.clock()  # start the rack's time now
         for node in self.nodes:
             node.now_us = self.time_us
             node.power_on()
+
+    started_us = 0
+    dropped_ticks = 0
+    max_lag_us = 100_000  # further behind than this: skip ahead instead of racing
 
     def _routing(self) -> dict[int, list[ServoNode]]:
         for n in self.nodes:
@@ -162,6 +167,14 @@ class Rack:
         self.plant.step(self.servo_us * 1e-6)
 
     def _catch_up(self, now_us: int) -> None:
+        lag = now_us - self.time_us
+        if lag > self.max_lag_us:  # a stalled machine: do not replay it at full speed
+            skipped = (lag - self.max_lag_us) // self.servo_us
+            self.dropped_ticks += skipped
+            self.time_us += skipped * self.servo_us
+            if self.dropped_ticks == skipped:
+                logger.warning("rack fell %.0f ms behind the clock: skipping ahead",
+                               lag / 1000)
         while self.time_us + self.servo_us <= now_us:
             self._tick()
 

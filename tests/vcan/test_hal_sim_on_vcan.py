@@ -1,0 +1,132 @@
+"""vcan tier: hal-sim as its own process on SocketCAN vcan0, driven from this process with the
+canopen library, the traffic captured by can-utils' candump. Runs inside User-Mode Linux
+(tools/vcan-vm), where vcan0 exists; `.ci/run` does that."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import canopen
+import pytest
+
+from firmware_model import DEFAULT_EDS
+
+pytestmark = pytest.mark.vcan
+ROOT = Path(__file__).resolve().parents[2]
+LINE = re.compile(r"^\(\d{10}\.\d{6}\) vcan0 [0-9A-F]{3}#[0-9A-F]*$")
+
+
+def _vcan_up() -> bool:
+    try:
+        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+        s.bind(("vcan0",))
+        s.close()
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+if not _vcan_up():
+    pytest.skip("no SocketCAN vcan0 here: run this tier with tools/vcan-vm",
+                allow_module_level=True)
+
+
+def wait_for(pred, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
+    log = tmp_path / "candump.log"
+    with log.open("w") as out:
+        candump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=out)
+    net = canopen.Network()
+    net.connect(interface="socketcan", channel="vcan0")
+    seen: dict[int, list[bytes]] = {}
+    net.notifier.add_listener(_Recorder(seen))
+    nodes = [net.add_node(canopen.RemoteNode(i, str(DEFAULT_EDS))) for i in range(1, 7)]
+    time.sleep(0.3)  # candump and the master are listening before the drives boot
+    sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--interface", "socketcan",
+                            "--channel", "vcan0"], cwd=ROOT, stderr=subprocess.PIPE, text=True,
+                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        wait_for(lambda: all(seen.get(0x700 + n.id) for n in nodes), 30, "six boot-ups")
+        for n in nodes:
+            assert n.sdo[0x1000].raw == 0x00020192
+            assert n.sdo[0x1018][1].raw == 0x00000A1A
+        shoulder = nodes[1]
+        shoulder.sdo[0x1017].raw = 100
+        net.nmt.state = "OPERATIONAL"
+        shoulder.sdo[0x6060].raw = 8
+        start = shoulder.sdo[0x6064].raw
+        shoulder.sdo[0x607A].raw = start
+        shoulder.sdo[0x1006].raw = 10_000
+        for cw in (0x06, 0x07, 0x0F):
+            shoulder.sdo[0x6040].raw = cw
+        net.sync.start(0.01)
+        cpu = 131072 * 160 / (2 * 3.141592653589793)
+        goal = start + round(0.15 * cpu)
+        for k in range(150):  # 1.5 s of streamed targets: a ramp of 0.15 rad
+            target = start + (goal - start) * min(1.0, k / 100)
+            net.send_message(0x302, struct.pack("<ih", round(target), 0))
+            time.sleep(0.01)
+        positions = [struct.unpack_from("<HiB", d)[1] for d in seen.get(0x182, [])]
+        assert positions, "no TPDO1 from the shoulder"
+        assert abs(positions[-1] - goal) < 0.01 * cpu  # tracked to within 10 mrad
+        net.sync.stop()  # the master stops: the shoulder (0x1006 set) must fault
+        wait_for(lambda: any(d[:2] == b"\x10\xff" for d in seen.get(0x82, [])), 5,
+                 "EMCY 0xFF10 (SYNC lost)")
+        sim.send_signal(signal.SIGINT)
+        _, err = sim.communicate(timeout=20)
+        assert sim.returncode == 0, err
+        assert "brakes applied on 6 drives" in err
+        assert "node 2 (j2_shoulder): NMT OPERATIONAL, OPERATION_ENABLED, brake open" in err
+    except BaseException:
+        if sim.poll() is None:
+            sim.kill()
+        print("hal-sim said:", sim.communicate(timeout=10)[1], file=sys.stderr)
+        raise
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+        net.disconnect()
+        time.sleep(0.2)
+        candump.send_signal(signal.SIGINT)
+        candump.wait(timeout=5)
+
+    lines = log.read_text().splitlines()
+    assert lines and all(LINE.match(line) for line in lines), lines[:3]
+    frames = [(line.split()[2].split("#")) for line in lines]
+    ids = [int(i, 16) for i, _ in frames]
+    for node in range(1, 7):
+        assert [f"{0x700 + node:03X}", "00"] in frames  # boot-up as candump saw it
+    assert ids.count(0x080) >= 100  # the master's SYNCs
+    hb = [d for i, d in frames if i == "702"]
+    assert hb.count("05") >= 10  # heartbeats, operational
+    sync_idx = [k for k, i in enumerate(ids) if i == 0x080]
+    answered = sum(1 for k in sync_idx[:-1] if 0x182 in ids[k + 1:k + 8])
+    assert answered >= 0.9 * (len(sync_idx) - 1)  # TPDO1 follows each SYNC
+    assert ["082", "10FF" + frames[[i for i, _ in frames].index("082")][1][4:]] in frames
+    msgs = list(can.CanutilsLogReader(str(log)))  # python-can reads can-utils' format
+    assert len(msgs) == len(lines)
+
+
+class _Recorder(can.Listener):
+    def __init__(self, seen: dict[int, list[bytes]]) -> None:
+        self.seen = seen
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.seen.setdefault(msg.arbitration_id, []).append(bytes(msg.data))
