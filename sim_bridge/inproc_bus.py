@@ -179,13 +179,11 @@ class VirtualCanChannel:
         return ns
 
     def submit(self, msg: can.Message, sender: InProcessBus | None) -> None:
+        if sender is not None and sender.tx_pending >= sender.tx_queue_len:
+            self.frames_refused += 1
+            raise can.CanOperationError(
+                f"transmit buffer full ({sender.tx_queue_len} frames waiting for the bus)")
         self.offered_bits += self.frame_ns(msg) * self.bitrate // 1_000_000_000
-        if sender is not None:
-            if sender.tx_pending >= sender.tx_queue_len:
-                self.frames_refused += 1
-                raise can.CanOperationError(
-                    f"transmit buffer full ({sender.tx_queue_len} frames waiting for the bus)")
-            sender.tx_pending += 1
         ready = self.now_ns
         for rule in self.faults:
             if rule.matches(msg):
@@ -201,6 +199,8 @@ class VirtualCanChannel:
                 break
         heapq.heappush(self._pending, _Pending(ready, msg.arbitration_id, next(self._seq),
                                                self.frame_ns(msg), msg, sender))
+        if sender is not None:
+            sender.tx_pending += 1
         self._next = None
         if not (self._delivering or self._flushing):
             self.flush()
