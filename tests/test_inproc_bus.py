@@ -26,7 +26,7 @@ def msg(can_id: int, data: bytes = b"") -> can.Message:
 
 
 def test_is_a_python_can_interface_plugin(pair):
-    a, b, wire = pair
+    a, b, _wire = pair
     assert isinstance(a, InProcessBus) and a.wire is b.wire
     a.send(msg(0x123, b"\x01\x02"))
     got = b.recv(0)
@@ -60,7 +60,7 @@ def test_arbitration_lowest_identifier_wins_among_waiting_frames(pair):
 
 
 def test_bus_load_and_a_full_transmit_queue(pair):
-    a, b, wire = pair
+    a, _b, wire = pair
     cancel = wire.call_every(1_000_000, lambda: a.send(msg(0x100, bytes(8))))
     wire.run_for(0.1)
     expected = frame_bits(0x100, bytes(8)) * 2e-6 / 1e-3
