@@ -6,7 +6,8 @@ bus:
   bitrate: 1000000
   sync_period_us: 10000        # expected SYNC period; 0x1006 written by the master wins
   sync_timeout_periods: 3      # SYNC missing this many periods: SYNC lost
-master_node_id: 127            # the host's heartbeat the drives watch (0x1016), if configured
+master_node_id: 127            # the host whose heartbeat the drives watch (0x1016:01)
+master_heartbeat_timeout_ms: 500  # missing this long (after a first one): fault per 0x6007
 joints:
   - name: j1_waist
     node_id: 1

@@ -160,6 +160,7 @@ class Drive:
 
     # ---- bus-side inputs ---------------------------------------------------------------------
     def write_controlword(self, cw: int) -> None:
+        self._fast = False
         self.controlword = cw
         self.halted = bool(cw & CW_HALT)
         prev_bit4 = self._last_cw_bit4
@@ -175,6 +176,7 @@ class Drive:
     _last_cw_bit4 = False
 
     def request_mode(self, mode: int) -> None:
+        self._fast = False
         if mode not in SUPPORTED_MODES:
             raise ValueError(f"mode of operation {mode} is not supported")
         self.mode_requested = mode
@@ -198,6 +200,7 @@ class Drive:
 
         The whole word is checked before any of it acts, so a refused word changes nothing.
         """
+        self._fast = False
         busy = self.follower is not None or self.segment_armed
         if value & ~(SEG_START | SEG_STOP | SEG_CLEAR):
             raise ValueError(f"segment control 0x{value:04X} has undefined bits")
@@ -238,6 +241,7 @@ class Drive:
     def raise_fault(self, code: int) -> None:
         """A fault signal (transition 13) with its EMCY error code. A further fault while
         already faulted is still recorded and reported (EMCY), without a transition."""
+        self._fast = False
         self.fault_codes.append(code)
         self.error_code = code
         if self.faulted:
@@ -263,6 +267,7 @@ class Drive:
 
     def local_command(self, cmd: Command) -> None:
         """A command from the drive itself (a 0x6007 reaction, the rack shutting down)."""
+        self._fast = False
         self.sm.command(cmd)
         self._after_transitions()
 
@@ -272,6 +277,51 @@ class Drive:
 
     # ---- the servo tick -------------------------------------------------------------------------
     def step(self) -> None:
+        if self._fast:
+            self._step_csp_steady()
+            return
+        self._step()
+        sm = self.sm
+        # Steady cyclic synchronous position (the common case on a real bus): nothing but the
+        # set point changes from tick to tick, so the next ticks can take the short path.
+        # Every input that could change that (controlword, fault, mode, local command) clears
+        # the flag before the next tick.
+        self._fast = (self.mode == MODE_CSP and self.mode_requested == MODE_CSP
+                      and sm.state == State.OPERATION_ENABLED and sm.pending is None
+                      and self.brake.is_open and not self.halted and not self.parked
+                      and self.follower is None and self._stop_started_us is None
+                      and self.hold_position is None)
+
+    _fast = False
+
+    def _step_csp_steady(self) -> None:
+        """The servo tick of steady CSP: the same as the general path would do, less the
+        checks that cannot change while the drive stays in it."""
+        prm = self.params
+        self.now_us += self.dt_us
+        p = self.position = self.port.position()
+        v = self.velocity = self.port.velocity()
+        d = self.demand
+        if self._csp_valid:
+            T = max(prm.interpolation_period_us, self.dt_us)
+            self._csp_elapsed_us = e = min(self._csp_elapsed_us + self.dt_us, T)
+            span = self._csp_to - self._csp_from
+            d.position = self._csp_from + span * (e / T)
+            d.velocity = 0.0 if e >= T else span / (T * 1e-6)
+        self.internal_limit = False
+        sp, sv = self._limit(d.position, d.velocity)
+        self.set_point = sp
+        fe = sp - p
+        self.following_error = fe
+        tau = self.servo.torque(sp, sv, p, v, self.torque_offset, prm.tau_max, self.dt)
+        if self.servo.saturated:
+            self.internal_limit = True
+        self.torque = tau
+        self.port.set_torque(tau)
+        self._check_following_error(fe)  # a fault here clears the fast path
+        self._update_target_reached(p, v)
+
+    def _step(self) -> None:
         dt, dt_us, prm = self.dt, self.dt_us, self.params
         self.now_us += dt_us
         p = self.position = self.port.position()

@@ -67,6 +67,7 @@ class RackConfig:
     sync_period_us: int
     sync_timeout_periods: float
     master_node_id: int | None
+    master_heartbeat_timeout_ms: int = 0
     joints: tuple[JointConfig, ...] = field(default_factory=tuple)
 
 
@@ -117,6 +118,10 @@ def load_rack_config(path: str | Path) -> RackConfig:
                    "must be at least 1.5")
     master = _get(raw, "master_node_id", "", path, int, None, lambda v: 1 <= v <= 127,
                   "must be 1..127")
+    hb_timeout = _get(raw, "master_heartbeat_timeout_ms", "", path, int, 0,
+                      lambda v: 0 <= v <= 65535, "must be 0..65535")
+    if hb_timeout and master is None:
+        raise ConfigError(path, "master_heartbeat_timeout_ms", "needs master_node_id")
     joints_raw = _get(raw, "joints", "", path, list, check=lambda v: len(v) > 0,
                       reason="must list at least one joint")
     joints = []
@@ -161,4 +166,5 @@ def load_rack_config(path: str | Path) -> RackConfig:
         ))
     return RackConfig(path=path, model=model, servo_period_us=servo, bitrate=bitrate,
                       sync_period_us=sync, sync_timeout_periods=float(timeout),
-                      master_node_id=master, joints=tuple(joints))
+                      master_node_id=master, master_heartbeat_timeout_ms=hb_timeout,
+                      joints=tuple(joints))

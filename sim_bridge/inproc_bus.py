@@ -30,7 +30,7 @@ import heapq
 import itertools
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -78,15 +78,9 @@ class FaultRule:
         return self.predicate is None or self.predicate(msg)
 
 
-@dataclass(order=True)
-class _Pending:
-    ready_ns: int
-    arbitration_id: int
-    seq: int
-    duration_ns: int = field(compare=False)
-    msg: can.Message = field(compare=False)
-    sender: InProcessBus | None = field(compare=False)
-
+# A frame waiting for the wire: (ready_ns, arbitration id, seq, duration_ns, msg, sender).
+# A plain tuple, so the heap compares in C; seq is unique, so msg is never compared.
+_Pending = tuple
 
 class VirtualCanChannel:
     """One CAN wire with a virtual clock."""
@@ -183,7 +177,8 @@ class VirtualCanChannel:
             self.frames_refused += 1
             raise can.CanOperationError(
                 f"transmit buffer full ({sender.tx_queue_len} frames waiting for the bus)")
-        self.offered_bits += self.frame_ns(msg) * self.bitrate // 1_000_000_000
+        duration = self.frame_ns(msg)
+        self.offered_bits += duration * self.bitrate // 1_000_000_000
         ready = self.now_ns
         for rule in self.faults:
             if rule.matches(msg):
@@ -197,8 +192,8 @@ class VirtualCanChannel:
                     data = bytes(b ^ rule.xor[i % len(rule.xor)] for i, b in enumerate(msg.data))
                     msg = _copy(msg, data)
                 break
-        heapq.heappush(self._pending, _Pending(ready, msg.arbitration_id, next(self._seq),
-                                               self.frame_ns(msg), msg, sender))
+        heapq.heappush(self._pending, (ready, msg.arbitration_id, next(self._seq), duration,
+                                       msg, sender))
         if sender is not None:
             sender.tx_pending += 1
         self._next = None
@@ -231,13 +226,12 @@ class VirtualCanChannel:
         if self._next is not None:
             return self._next
         pending = self._pending
+        first = pending[0]  # heap: [0] is the earliest ready
+        start = first[0] if first[0] > self._bus_free_ns else self._bus_free_ns
         if len(pending) == 1:
-            p = pending[0]
-            self._next = (p, max(self._bus_free_ns, p.ready_ns))
+            self._next = (first, start)
             return self._next
-        start = max(self._bus_free_ns, pending[0].ready_ns)  # heap: [0] is the earliest ready
-        winner = min((p for p in pending if p.ready_ns <= start),
-                     key=lambda p: (p.arbitration_id, p.seq))
+        winner = min((p for p in pending if p[0] <= start), key=_by_id)
         self._next = (winner, start)
         return self._next
 
@@ -245,7 +239,7 @@ class VirtualCanChannel:
         if not self._pending:
             return None
         winner, start = self._arbitrate()
-        return start + winner.duration_ns
+        return start + winner[3]
 
     def _deliver_next(self) -> None:
         winner, start = self._arbitrate()
@@ -255,16 +249,17 @@ class VirtualCanChannel:
         else:
             self._pending.remove(winner)
             heapq.heapify(self._pending)
-        duration = winner.duration_ns
+        duration = winner[3]
         end = start + duration
-        if winner.sender is not None:
-            winner.sender.tx_pending -= 1
+        sender = winner[5]
+        if sender is not None:
+            sender.tx_pending -= 1
         self._busy_ns += duration
         self._bus_free_ns = end
         self.now_ns = max(self.now_ns, end)
         # The receivers get the sent Message itself, stamped (no copy: this is the hot path;
         # a corrupted frame was copied at submit, so no sender's object is altered there).
-        msg = winner.msg
+        msg = winner[4]
         msg.timestamp = end * 1e-9
         msg.channel = self.name
         msg.is_rx = True
@@ -275,7 +270,7 @@ class VirtualCanChannel:
             for mon in self.monitors:
                 mon(msg)
             for bus in self.buses:
-                if bus is not winner.sender or bus.receive_own_messages:
+                if bus is not sender or bus.receive_own_messages:
                     bus._deliver(msg)
         finally:
             self._delivering = was
@@ -295,6 +290,10 @@ class VirtualCanChannel:
         self._busy_ns = 0
         self.offered_bits = 0
         self._load_since_ns = self.now_ns
+
+
+def _by_id(p: _Pending) -> tuple[int, int]:
+    return p[1], p[2]
 
 
 def _copy(msg: can.Message, data: bytes, **kw: Any) -> can.Message:

@@ -34,7 +34,8 @@ Clock = Callable[[], int]
 
 
 def commissioning(jc: JointConfig, cpu: float, prismatic: bool, lo: float, hi: float,
-                  master_node_id: int | None) -> list[tuple[int, int, object]]:
+                  master_node_id: int | None, master_hb_ms: int = 0
+                  ) -> list[tuple[int, int, object]]:
     """The ordered parameter writes that configure one drive for its joint."""
     m = jc.warning_margin
     if hi - lo <= 2 * m:
@@ -58,8 +59,8 @@ def commissioning(jc: JointConfig, cpu: float, prismatic: bool, lo: float, hi: f
         (0x6081, 0, round(speed * cpu)), (0x6083, 0, round(2 * speed * cpu)),
         (0x6084, 0, round(2 * speed * cpu)), (0x6085, 0, round(8 * speed * cpu)),
     ]
-    if master_node_id is not None:
-        w.append((0x1016, 1, 0))  # the master configures the time; only the id is known here
+    if master_node_id is not None and master_hb_ms:
+        w.append((0x1016, 1, (master_node_id << 16) | master_hb_ms))
     return w
 
 
@@ -86,7 +87,8 @@ class Rack:
             node = ServoNode(jc.node_id, self.plant.ports[i], self._transmit,
                              servo_period_us=self.servo_us,
                              stored=commissioning(jc, cpu, prismatic, lo, hi,
-                                                  config.master_node_id))
+                                                  config.master_node_id,
+                                                  config.master_heartbeat_timeout_ms))
             self.nodes.append(node)
         self._routes: dict[int, list[ServoNode]] = {}
         self._route_key = -1

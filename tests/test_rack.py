@@ -210,3 +210,19 @@ def test_duplicate_node_ids_are_refused(tmp_path):
                                                .read_text())
     with pytest.raises(ConfigError, match=r"joints\[1\]\.node_id: node id 1 is used twice"):
         load_rack_config(p)
+
+
+def test_lost_master_heartbeat_faults_the_drives(arm):
+    host = Host(arm)
+    host.enable_csp()
+    for _ in range(5):
+        host.send(0x77F, b"\x05")  # the master's heartbeat (node 127, 0x1016 from the config)
+        host.cycle(list(arm.plant.qpos))
+    assert all(n.drive.sm.state == State.OPERATION_ENABLED for n in arm.nodes)
+    codes = []
+    arm.host_bus.add_listener(lambda m: codes.append(struct.unpack_from("<H", bytes(m.data))[0])
+                              if 0x81 <= m.arbitration_id <= 0x86 else None)
+    for _ in range(60):  # SYNC goes on, the heartbeat stops
+        host.cycle(list(arm.plant.qpos))
+    assert all(n.drive.sm.state == State.FAULT for n in arm.nodes)
+    assert set(codes) == {0x8130}
