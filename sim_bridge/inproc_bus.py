@@ -173,12 +173,12 @@ class VirtualCanChannel:
         return ns
 
     def submit(self, msg: can.Message, sender: InProcessBus | None) -> None:
+        duration = self.frame_ns(msg)
+        self.offered_bits += duration * self.bitrate // 1_000_000_000  # refused ones too
         if sender is not None and sender.tx_pending >= sender.tx_queue_len:
             self.frames_refused += 1
             raise can.CanOperationError(
                 f"transmit buffer full ({sender.tx_queue_len} frames waiting for the bus)")
-        duration = self.frame_ns(msg)
-        self.offered_bits += duration * self.bitrate // 1_000_000_000
         ready = self.now_ns
         for rule in self.faults:
             if rule.matches(msg):
@@ -282,7 +282,8 @@ class VirtualCanChannel:
         return self._busy_ns / elapsed if elapsed > 0 else 0.0
 
     def offered_load(self) -> float:
-        """Bits submitted since the last reset over the bits the wire could carry."""
+        """Bits senders tried to send since the last reset (including frames refused for a
+        full transmit queue) over the bits the wire could carry: above 1, the bus is short."""
         elapsed = self.now_ns - self._load_since_ns
         return self.offered_bits * 1e9 / self.bitrate / elapsed if elapsed > 0 else 0.0
 

@@ -29,3 +29,16 @@ def test_demo_refuses_bad_arguments_with_one_line(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "gravity" in err
+
+
+def test_arm_demo_moves_six_joints_and_brakes(tmp_path: Path, capsys):
+    from sim_bridge.arm_demo import main as arm_main
+
+    log = tmp_path / "arm.log"
+    assert arm_main(["--duration", "1.0", "--candump", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "6 of 6 brakes applied" in out and "OPERATION_ENABLED" in out
+    assert len(list(can.CanutilsLogReader(str(log)))) > 1000
+    with pytest.raises(SystemExit) as exc:
+        arm_main(["--sync-ms", "0.5"])
+    assert exc.value.code == 2

@@ -6,12 +6,11 @@ from __future__ import annotations
 import math
 import struct
 
-import canopen
 import numpy as np
 import pytest
 
-from firmware_model import DEFAULT_EDS
 from firmware_model.cia402 import State
+from sim_bridge.arm_demo import CspStreamer, quintic
 from sim_bridge.config import ConfigError, load_rack_config
 from sim_bridge.embedded import DEFAULT_CONFIG, EmbeddedArm
 from sim_bridge.plant import JointSpec, MujocoPlant
@@ -19,44 +18,11 @@ from sim_bridge.plant import JointSpec, MujocoPlant
 SYNC_US = 10_000
 
 
-class Host:
-    """A small master on the host connection: canopen for SDO, raw frames for SYNC/RPDO."""
+class Host(CspStreamer):
+    """The demo's small CSP master, at the tests' SYNC period."""
 
     def __init__(self, arm: EmbeddedArm) -> None:
-        self.arm = arm
-        self.net = canopen.Network(arm.host_bus)
-        arm.host_bus.add_listener(
-            lambda m: self.net.notify(m.arbitration_id, m.data, m.timestamp))
-        self.nodes = [self.net.add_node(canopen.RemoteNode(n.id, str(DEFAULT_EDS)))
-                      for n in arm.nodes]
-        self.cpu = [n.drive.params.counts_per_unit for n in arm.nodes]
-
-    def send(self, can_id: int, data: bytes) -> None:
-        import can
-        self.arm.host_bus.send(can.Message(arbitration_id=can_id, data=data,
-                                           is_extended_id=False))
-
-    def enable_csp(self) -> None:
-        self.net.nmt.state = "OPERATIONAL"
-        for n in self.nodes:
-            n.sdo[0x6060].raw = 8
-            n.sdo[0x607A].raw = n.sdo[0x6064].raw
-            n.sdo[0x1006].raw = SYNC_US
-        for cw in (0x06, 0x07, 0x0F):
-            for n in self.nodes:
-                n.sdo[0x6040].raw = cw
-
-    def cycle(self, targets: list[float]) -> None:
-        """One SYNC period: targets by RPDO2 (latched), SYNC, then the period runs."""
-        for n, q, cpu in zip(self.nodes, targets, self.cpu, strict=True):
-            self.send(0x300 + n.id, struct.pack("<ih", round(q * cpu), 0))
-        self.send(0x080, b"")
-        self.arm.run_for(SYNC_US * 1e-6)
-
-
-def quintic(q0, q1, s):
-    s = min(max(s, 0.0), 1.0)
-    return q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        super().__init__(arm, SYNC_US)
 
 
 @pytest.fixture
