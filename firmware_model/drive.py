@@ -303,11 +303,7 @@ class Drive:
         v = self.velocity = self.port.velocity()
         d = self.demand
         if self._csp_valid:
-            T = max(prm.interpolation_period_us, self.dt_us)
-            self._csp_elapsed_us = e = min(self._csp_elapsed_us + self.dt_us, T)
-            span = self._csp_to - self._csp_from
-            d.position = self._csp_from + span * (e / T)
-            d.velocity = 0.0 if e >= T else span / (T * 1e-6)
+            self._csp_interpolate(d)
         self.internal_limit = False
         sp, sv = self._limit(d.position, d.velocity)
         self.set_point = sp
@@ -513,12 +509,7 @@ class Drive:
         mode = self.mode
         if mode == MODE_CSP:
             if self._csp_valid:
-                T = max(prm.interpolation_period_us, self.dt_us)
-                self._csp_elapsed_us = min(self._csp_elapsed_us + self.dt_us, T)
-                f = self._csp_elapsed_us / T
-                d.position = self._csp_from + (self._csp_to - self._csp_from) * f
-                d.velocity = 0.0 if f >= 1.0 else (self._csp_to - self._csp_from) / (T * 1e-6)
-                d.acceleration = 0.0
+                self._csp_interpolate(d)
             return self.torque_offset, True
         if mode == MODE_PROFILE_POSITION:
             if self._pp_target is not None:
@@ -554,6 +545,16 @@ class Drive:
             return s.inertia * s.acceleration + s.gravity, True
         d.velocity = d.acceleration = 0.0  # no mode, or nothing to follow: hold
         return 0.0, True
+
+    def _csp_interpolate(self, d: Demand) -> None:
+        """Linear interpolation from the last set point to the target latched at SYNC, over
+        the interpolation period 0x60C2 (then hold)."""
+        T = max(self.params.interpolation_period_us, self.dt_us)
+        self._csp_elapsed_us = e = min(self._csp_elapsed_us + self.dt_us, T)
+        span = self._csp_to - self._csp_from
+        d.position = self._csp_from + span * (e / T)
+        d.velocity = 0.0 if e >= T else span / (T * 1e-6)
+        d.acceleration = 0.0
 
     def _limit(self, s: float, v: float) -> tuple[float, float]:
         """The servo's set point from the demand: software limits, then the swing-time tracks.
