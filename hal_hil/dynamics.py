@@ -1,0 +1,79 @@
+"""The host's own dynamics model of the arm, for inertia segments and gravity feed-forward.
+
+The seed's "prepare move" computes the joint loading at each via point. Here the host loads the
+arm's MJCF into MuJoCo (its own copy: the host never touches the simulation, and the same code
+serves real drives on a real arm) and reads, at a configuration q with the arm at rest, each
+joint's diagonal of the mass matrix (its effective inertia, armature included) and its gravity
+load (the bias force at zero velocity).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from hal_hil.trajectory import LocationSegment
+
+DRIVE = 0x4  # inertia segment control word: servo with feed-forward J a + G
+
+
+@dataclass(frozen=True)
+class InertiaSegment:
+    """The seed's inertia-joint-segment table: J(s) = j1 s + j0, G(s) = g1 s + g0."""
+
+    j1: float
+    j0: float
+    g1: float
+    g0: float
+    duration_ms: int
+    control: int = DRIVE
+
+
+class ArmModel:
+    def __init__(self, mjcf: str | Path, joint_names: Sequence[str]) -> None:
+        self.model = mujoco.MjModel.from_xml_path(str(mjcf))
+        self.data = mujoco.MjData(self.model)
+        self.names = list(joint_names)
+        ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.names]
+        missing = [n for n, i in zip(self.names, ids, strict=True) if i < 0]
+        if missing:
+            raise ValueError(f"{mjcf}: no joint named {', '.join(missing)}")
+        self._qadr = [int(self.model.jnt_qposadr[i]) for i in ids]
+        self._dof = [int(self.model.jnt_dofadr[i]) for i in ids]
+        self._M = np.zeros((self.model.nv, self.model.nv))
+
+    def loading(self, q: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """(effective inertia per joint, gravity load per joint) at rest at ``q``."""
+        d = self.data
+        d.qpos[:] = self.model.qpos0
+        for adr, v in zip(self._qadr, q, strict=True):
+            d.qpos[adr] = v
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+        mujoco.mj_fullM(self.model, d, self._M)
+        inertia = np.array([self._M[i, i] for i in self._dof])
+        gravity = np.array([d.qfrc_bias[i] for i in self._dof])
+        return inertia, gravity
+
+    def inertia_tables(self, start: Sequence[float],
+                       location: Sequence[Sequence[LocationSegment]]
+                       ) -> list[list[InertiaSegment]]:
+        """Inertia segments matching the location segments, from the loading at each via."""
+        n_seg = len(location[0])
+        vias = [list(start)] + [[table[k].position(1.0) for table in location]
+                                for k in range(n_seg)]
+        loads = [self.loading(q) for q in vias]
+        out: list[list[InertiaSegment]] = []
+        for j, table in enumerate(location):
+            segs = []
+            for k, seg in enumerate(table):
+                (J0, G0), (J1, G1) = loads[k], loads[k + 1]
+                segs.append(InertiaSegment(float(J1[j] - J0[j]), float(J0[j]),
+                                           float(G1[j] - G0[j]), float(G0[j]),
+                                           seg.duration_ms))
+            out.append(segs)
+        return out

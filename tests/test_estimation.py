@@ -1,0 +1,37 @@
+"""The joint estimator: velocity from quantised positions, and the resting point."""
+
+import numpy as np
+import pytest
+
+from hal_hil.estimation import JointEstimator
+
+
+def test_velocity_from_quantised_positions_without_differentiating_the_noise():
+    cpu = 2000.0  # coarse encoder: 0.5 mrad per count
+    dt = 0.01
+    est = JointEstimator("j1", dt, cpu)
+    rng = np.random.default_rng(1)
+    t = np.arange(300) * dt
+    truth_v = 0.75 * np.cos(1.5 * t)
+    meas = np.floor(0.5 * np.sin(1.5 * t) * cpu + 0.5 + rng.uniform(-0.3, 0.3, t.size)) / cpu
+    kalman = np.array([est.update(m).velocity for m in meas])
+    naive = np.concatenate([[0.0], np.diff(meas) / dt])
+    settled = slice(50, None)
+    rms_k = np.sqrt(np.mean((kalman[settled] - truth_v[settled]) ** 2))
+    rms_n = np.sqrt(np.mean((naive[settled] - truth_v[settled]) ** 2))
+    assert np.max(np.abs(kalman[settled] - truth_v[settled])) < 0.05
+    assert rms_k < 0.5 * rms_n
+
+
+def test_resting_point_after_the_joint_stops():
+    est = JointEstimator("j2", 0.01, 1e5)
+    for k in range(100):
+        est.update(min(k, 50) * 0.01)
+    assert est.at_rest()
+    assert est.mark_resting_point() == pytest.approx(0.5, abs=1e-4)
+    assert est.jcb.resting_point == est.jcb.theta
+
+
+def test_bad_parameters_are_refused():
+    with pytest.raises(ValueError):
+        JointEstimator("x", 0.0, 100.0)
