@@ -1,0 +1,102 @@
+"""The host's time: virtual (the in-process bus's clock) or the wall clock.
+
+The master and the drivers never sleep or read a clock themselves; they ask a ``Clock`` to call
+them periodically and to wait until a condition holds. In virtual time (the embedded default)
+waiting runs the bus's clock forward, so a whole program runs as fast as the code and gives the
+same frames every time; in real time the same calls become a timer thread and polling.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, Protocol
+
+
+class HostTimeoutError(TimeoutError):
+    """A wait ran out; the message says what was awaited."""
+
+
+class Clock(Protocol):
+    def now(self) -> float: ...
+
+    def call_every(self, period_s: float, fn: Callable[[], None]) -> Callable[[], None]: ...
+
+    def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None: ...
+
+    def sleep(self, seconds: float) -> None: ...
+
+
+class VirtualClock:
+    """Time of an in-process CAN channel (any object with ``now_ns``, ``call_every``,
+    ``run_until``: the host does not import the simulation to use it)."""
+
+    def __init__(self, wire: Any, step_s: float = 0.001) -> None:
+        self.wire = wire
+        self.step_ns = round(step_s * 1e9)
+
+    def now(self) -> float:
+        return self.wire.now_ns * 1e-9
+
+    def call_every(self, period_s: float, fn: Callable[[], None]) -> Callable[[], None]:
+        return self.wire.call_every(round(period_s * 1e9), fn)
+
+    def sleep(self, seconds: float) -> None:
+        self.wire.run_until(self.wire.now_ns + round(seconds * 1e9))
+
+    def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = self.wire.now_ns + round(timeout_s * 1e9)
+        while not pred():
+            if self.wire.now_ns >= deadline:
+                raise HostTimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+            self.wire.run_until(min(deadline, self.wire.now_ns + self.step_ns))
+
+
+class WallClock:
+    """Real time. ``call_every`` runs ``fn`` on its own thread at absolute deadlines (sleeping
+    to within ``spin_s`` of each, then spinning), so periods do not drift or accumulate
+    jitter the way a plain sleep loop's do."""
+
+    def __init__(self, spin_s: float = 0.0003) -> None:
+        self.spin_s = spin_s
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        time.sleep(seconds)
+
+    def call_every(self, period_s: float, fn: Callable[[], None]) -> Callable[[], None]:
+        stop = threading.Event()
+
+        def run() -> None:
+            nxt = time.perf_counter() + period_s
+            while not stop.is_set():
+                while True:
+                    left = nxt - time.perf_counter()
+                    if left <= 0:
+                        break
+                    if left > self.spin_s:
+                        time.sleep(left - self.spin_s)
+                fn()
+                nxt += period_s
+                late = time.perf_counter() - nxt
+                if late > period_s:  # stalled: skip what was missed, keep the phase
+                    nxt += (int(late / period_s) + 1) * period_s
+
+        t = threading.Thread(target=run, name="hal-hil-periodic", daemon=True)
+        t.start()
+
+        def cancel() -> None:
+            stop.set()
+            t.join(timeout=2)
+
+        return cancel
+
+    def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not pred():
+            if time.monotonic() >= deadline:
+                raise HostTimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+            time.sleep(0.001)

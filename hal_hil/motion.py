@@ -1,0 +1,286 @@
+"""Moves, devices and the two drive drivers: the seed's prepare move / start move / wait.
+
+* ``prepare_move``: trajectory tables for a GO table (the clamped quintic spline through its
+  vias), the joint loading at each via from the host's dynamics model (inertia segments), and
+  the limit check that refuses a move leaving [L1, L2], naming the joint and the segment.
+* ``start_move``: a **device** of the joints named by a bit pattern (bit i = the i-th joint of
+  the robot config); every joint of the device starts on the same SYNC.
+* ``wait``: until every joint of the device has TERMINATED, or one has an ERROR (then the
+  others are STOPPED: a lost or faulted drive stops its device).
+* ``terminate``: motors stopped, brakes applied (disable operation), resting point determined.
+
+Two drivers give the same operations (prepare, start, stop, terminate) to the runtime:
+``CspDriver`` evaluates the quintics itself and streams target position + torque offset
+(J a + G from the inertia segments) every SYNC, the path every CiA 402 drive supports;
+``SegmentDriver`` downloads the tables by SDO and lets the drive follow them, reporting
+progress, THEN tags and termination in TPDO3 (the seed's low-bus-load path).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from hal_hil.clock import HostTimeoutError
+from hal_hil.dynamics import ArmModel, InertiaSegment
+from hal_hil.master import JointLink, Master
+from hal_hil.tables import (
+    INERTIA_TABLE_INDEX,
+    LOCATION_TABLE_INDEX,
+    encode_inertia,
+    encode_location,
+)
+from hal_hil.trajectory import GoTable, LocationSegment, check_limits, location_tables
+
+logger = logging.getLogger(__name__)
+
+STARTED, RUNNING, TERMINATED, ERROR, STOPPED = 0x01, 0x02, 0x04, 0x08, 0x10
+MODE_CSP, MODE_SEGMENTS = 8, -1
+CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_HALT = 0x06, 0x07, 0x0F, 0x02, 0x10F
+SW_OE_MASK, SW_OE = 0x6F, 0x27
+SW_TARGET_REACHED, SW_FOLLOWING = 0x0400, 0x1000
+
+
+class MoveError(RuntimeError):
+    """A move that cannot be prepared or started; the message says which joint and why."""
+
+
+@dataclass
+class Move:
+    go: GoTable
+    location: list[list[LocationSegment]]
+    inertia: list[list[InertiaSegment]] | None
+
+    @property
+    def duration_s(self) -> float:
+        return sum(v.duration_ms for v in self.go.vias) * 1e-3
+
+
+def _feed_forward(loc: Sequence[LocationSegment], ine: Sequence[InertiaSegment] | None,
+                  t: float) -> tuple[float, float]:
+    """Set point and J a + G at time t into a joint's table (held at the end)."""
+    elapsed = 0.0
+    for k, seg in enumerate(loc):
+        T = seg.duration_ms * 1e-3
+        if t < elapsed + T or k == len(loc) - 1:
+            s = min(max((t - elapsed) / T, 0.0), 1.0)
+            p = float(seg.position(s))
+            if ine is None:
+                return p, 0.0
+            a = float(seg.derivative(s, 2)) if s < 1.0 else 0.0
+            i = ine[min(k, len(ine) - 1)]
+            return p, (i.j1 * s + i.j0) * a + (i.g1 * s + i.g0)
+        elapsed += T
+    raise AssertionError("unreachable")
+
+
+class CspDriver:
+    """Cyclic synchronous position: the host streams every SYNC."""
+
+    mode = MODE_CSP
+
+    def __init__(self, master: Master, link: JointLink) -> None:
+        self.master, self.link = master, link
+        self.loc: list[LocationSegment] = []
+        self.ine: list[InertiaSegment] | None = None
+        self.k0: int | None = None
+        self.feed_forward = True
+        self.status = 0
+        self.end_time = 0.0
+
+    def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
+        self.loc, self.ine = loc, ine
+        self.end_time = sum(s.duration_ms for s in loc) * 1e-3
+        self.status = 0
+
+    def hold(self) -> None:
+        """Before enabling: the target is where the joint is (no jump at transition 4)."""
+        self.master.target(self.link.cfg.node_id, self.link.position)
+
+    def start(self, k0: int) -> None:
+        self.k0 = k0
+        self.status = STARTED | RUNNING
+
+    def on_sync(self, k: int) -> None:
+        if self.k0 is None or k < self.k0 or not self.status & RUNNING:
+            return
+        t = (k - self.k0) * self.master.cfg.sync_period_us * 1e-6
+        p, tau = _feed_forward(self.loc, self.ine if self.feed_forward else None, t)
+        self.master.target(self.link.cfg.node_id, p, tau)
+
+    def update(self, k: int) -> None:
+        if self.k0 is None or not self.status & RUNNING:
+            return
+        t = (k - self.k0) * self.master.cfg.sync_period_us * 1e-6
+        if t > self.end_time and self.link.statusword & SW_TARGET_REACHED:
+            self.status = (self.status & ~RUNNING) | TERMINATED
+
+    def stop(self) -> None:
+        self.status = (self.status & ~RUNNING) | STOPPED
+        self.master.controlword(self.link.cfg.node_id, CW_QUICK_STOP, self.mode)
+
+
+class SegmentDriver(CspDriver):
+    """Segment tables: downloaded by SDO, followed by the drive, progress in TPDO3."""
+
+    mode = MODE_SEGMENTS
+
+    def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
+        super().prepare(loc, ine)
+        m, link = self.master, self.link
+        m._sdo_write(link, LOCATION_TABLE_INDEX, 0, encode_location(loc))
+        if ine is not None:
+            m._sdo_write(link, INERTIA_TABLE_INDEX, 0, encode_inertia(ine))
+        got = m._sdo_read(link, LOCATION_TABLE_INDEX + 1)
+        if got != len(loc):
+            raise MoveError(f"joint {link.cfg.name}: drive holds {got} location segments, "
+                            f"{len(loc)} were sent")
+
+    def hold(self) -> None:
+        pass
+
+    def start(self, k0: int) -> None:
+        self.master._sdo_write(self.link, 0x2300, 0, 1)  # armed: runs from the next SYNC
+        self.k0 = k0
+        self.status = STARTED | RUNNING
+
+    def on_sync(self, k: int) -> None:
+        pass
+
+    def update(self, k: int) -> None:
+        js = self.link.joint_status
+        ended = js & (TERMINATED | ERROR | STOPPED)
+        if self.status & RUNNING and js & STARTED and ended:  # (settling ends the move)
+            self.status = (self.status & ~RUNNING) | ended
+
+
+@dataclass
+class Device:
+    """The seed's device: the joints started together and the status of each."""
+
+    drivers: list[CspDriver]
+    start_sync: int = 0
+    stopped_by: str | None = None
+    errors: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def jcount(self) -> int:
+        return len(self.drivers)
+
+    @property
+    def rcount(self) -> int:
+        return sum(1 for d in self.drivers if d.status & RUNNING)
+
+    def status(self) -> dict[str, int]:
+        return {d.link.cfg.name: d.status for d in self.drivers}
+
+    @property
+    def finished(self) -> bool:
+        return self.rcount == 0
+
+
+class MotionRuntime:
+    def __init__(self, master: Master, model: ArmModel | None = None) -> None:
+        self.master = master
+        self.model = model
+        names = [j.name for j in master.cfg.joints]
+        self.drivers: list[CspDriver] = []
+        for jc in master.cfg.joints:
+            link = master.joints[jc.node_id]
+            cls = SegmentDriver if jc.mode == "segments" else CspDriver
+            self.drivers.append(cls(master, link))
+        self.names = names
+        self.device: Device | None = None
+        master.on_sync.append(self._on_sync)
+        master.on_emcy = self._on_emcy
+        master.on_lost = self._on_lost
+
+    # ---- events -------------------------------------------------------------------------------
+    def _on_sync(self, k: int) -> None:
+        dev = self.device
+        if dev is None:
+            return
+        for d in dev.drivers:
+            d.update(k)
+            d.on_sync(k)
+
+    def _fail(self, link: JointLink, why: str) -> None:
+        dev = self.device
+        if dev is None:
+            return
+        for d in dev.drivers:
+            if d.link is link:
+                d.status = (d.status & ~RUNNING) | ERROR
+                dev.errors[link.cfg.name] = link.error_code
+        if dev.stopped_by is None:
+            dev.stopped_by = why
+            for d in dev.drivers:
+                if d.status & RUNNING:
+                    d.stop()
+
+    def _on_emcy(self, link: JointLink, code: int) -> None:
+        logger.warning("node %d (%s): EMCY 0x%04X", link.cfg.node_id, link.cfg.name, code)
+        self._fail(link, f"EMCY 0x{code:04X} from {link.cfg.name}")
+
+    def _on_lost(self, link: JointLink) -> None:
+        self._fail(link, f"{link.cfg.name} lost")
+
+    # ---- the seed's instructions -----------------------------------------------------------------
+    def prepare_move(self, go: GoTable) -> Move:
+        loc = location_tables(go)
+        check_limits(loc, [j.limits for j in self.master.cfg.joints], self.names)
+        inertia = self.model.inertia_tables(go.start, loc) if self.model is not None else None
+        return Move(go, loc, inertia)
+
+    def enable(self, mask: int, timeout_s: float = 2.0) -> list[CspDriver]:
+        drivers = [d for i, d in enumerate(self.drivers) if mask >> i & 1]
+        if not drivers:
+            raise MoveError(f"bit pattern 0x{mask:X} names no joint")
+        m = self.master
+        for d in drivers:
+            d.hold()
+        for cw in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE):
+            for d in drivers:
+                m.controlword(d.link.cfg.node_id, cw, d.mode)
+        try:
+            m.clock.wait_until(lambda: all(
+                d.link.statusword & SW_OE_MASK == SW_OE
+                and (d.mode != MODE_CSP or d.link.statusword & SW_FOLLOWING)
+                for d in drivers), timeout_s, "Operation enabled with the brakes open")
+        except HostTimeoutError as exc:
+            bad = [d.link.cfg.name for d in drivers
+                   if d.link.statusword & SW_OE_MASK != SW_OE]
+            raise MoveError(f"{exc} (not enabled: {', '.join(bad) or 'brakes still closed'})") \
+                from None
+        return drivers
+
+    def start_move(self, move: Move, mask: int) -> Device:
+        drivers = self.enable(mask)
+        for i, d in enumerate(self.drivers):
+            if mask >> i & 1:
+                d.prepare(move.location[i], move.inertia[i] if move.inertia else None)
+        k0 = self.master.sync_count + 1  # all joints of the device on the same SYNC
+        for d in drivers:
+            d.start(k0)
+        self.device = Device(drivers, k0)
+        return self.device
+
+    def wait(self, device: Device, timeout_s: float) -> Device:
+        self.master.clock.wait_until(lambda: device.finished, timeout_s,
+                                     "the device to finish")
+        return device
+
+    def terminate(self, device: Device, timeout_s: float = 1.0) -> dict[str, float]:
+        """Stop the motors, apply the brakes (disable operation), determine resting points."""
+        m = self.master
+        for d in device.drivers:
+            m.controlword(d.link.cfg.node_id, CW_SWITCH_ON, d.mode)
+        m.clock.wait_until(lambda: all(d.link.statusword & 0x6F in (0x23, 0x21, 0x40, 0x08)
+                                       or d.link.lost for d in device.drivers), timeout_s,
+                           "the brakes to close")
+        rest = {}
+        for d in device.drivers:
+            rest[d.link.cfg.name] = d.link.estimator.mark_resting_point()
+        self.device = None
+        return rest
