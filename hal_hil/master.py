@@ -92,7 +92,8 @@ class Master:
             self.net.subscribe(0x380 + jc.node_id, self._on_tpdo3)
         self.on_emcy: Callable[[JointLink, int], None] | None = None
         self.on_lost: Callable[[JointLink], None] | None = None
-        self.on_sync: list[Callable[[int], None]] = []  # called before each SYNC is sent
+        # called after SYNC k went out, to send what the drives latch at SYNC k + 1
+        self.on_sync: list[Callable[[int], None]] = []
         self.sync_count = 0
         self._cancels: list[Callable[[], None]] = []
         self._sync_task: can.CyclicSendTaskABC | None = None
@@ -180,10 +181,18 @@ class Master:
         self.send(0x300 + node_id, struct.pack("<ih", counts, permille))
 
     def _sync(self) -> None:
+        self.send(0x080, b"")
+        self._after_sync()
+
+    def _after_sync(self) -> None:
         self.sync_count += 1
         for fn in self.on_sync:
             fn(self.sync_count)
-        self.send(0x080, b"")
+
+    def _on_own_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """SYNC produced by the kernel's broadcast manager, seen on our socket."""
+        if self._sync_task is not None:
+            self._after_sync()
 
     # ---- boot and configuration ---------------------------------------------------------------
     def boot(self, timeout_s: float = 5.0) -> None:
@@ -260,9 +269,10 @@ class Master:
         self._map_pdo(link, 0x1401, 0x1601, 0x300 + nid, 1, [0x607A0020, 0x60B20010])
         self._map_pdo(link, 0x1800, 0x1A00, 0x180 + nid, 1,
                       [0x60410010, 0x60640020, 0x60610008])
-        if jc.mode == "segments":
+        if jc.mode == "segments":  # progress out, segment control in (arming by PDO)
             self._map_pdo(link, 0x1802, 0x1A02, 0x380 + nid, 1,
                           [0x23100008, 0x23110010, 0x23120010, 0x603F0010])
+            self._map_pdo(link, 0x1402, 0x1602, 0x400 + nid, 255, [0x23000010])
         self._sdo_write(link, 0x1017, 0, self.cfg.node_heartbeat_ms)
         if self.cfg.drive_timeout_ms:
             self._sdo_write(link, 0x1016, 1,
@@ -285,7 +295,17 @@ class Master:
 
     # ---- SYNC ---------------------------------------------------------------------------------
     def start_sync(self) -> None:
+        """Produce SYNC. On SocketCAN the kernel's broadcast manager sends it (no user-space
+        jitter) and the master follows each one it sees; elsewhere the clock's timer sends it
+        (virtual time: exact; real time: a deadline-paced thread)."""
         period = self.cfg.sync_period_us * 1e-6
+        if getattr(self.bus, "channel_info", "").startswith("socketcan") and \
+                not hasattr(self.bus, "add_listener"):
+            self.net.subscribe(0x080, self._on_own_sync)
+            self._sync_task = self.bus.send_periodic(
+                can.Message(arbitration_id=0x080, data=b"", is_extended_id=False), period)
+            self._cancels.append(self._sync_task.stop)
+            return
         self._cancels.append(self.clock.call_every(period, self._sync))
 
     def close(self) -> None:

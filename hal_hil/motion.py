@@ -103,9 +103,10 @@ class CspDriver:
         self.status = STARTED | RUNNING
 
     def on_sync(self, k: int) -> None:
-        if self.k0 is None or k < self.k0 or not self.status & RUNNING:
+        """SYNC k went out: send the target the drive latches at SYNC k + 1."""
+        if self.k0 is None or k + 1 < self.k0 or not self.status & RUNNING:
             return
-        t = (k - self.k0) * self.master.cfg.sync_period_us * 1e-6
+        t = (k + 1 - self.k0) * self.master.cfg.sync_period_us * 1e-6
         p, tau = _feed_forward(self.loc, self.ine if self.feed_forward else None, t)
         self.master.target(self.link.cfg.node_id, p, tau)
 
@@ -141,12 +142,14 @@ class SegmentDriver(CspDriver):
         pass
 
     def start(self, k0: int) -> None:
-        self.master._sdo_write(self.link, 0x2300, 0, 1)  # armed: runs from the next SYNC
         self.k0 = k0
         self.status = STARTED | RUNNING
 
     def on_sync(self, k: int) -> None:
-        pass
+        """Arm the table (0x2300 bit 0 by RPDO3) right after SYNC k0 - 1: the drive starts
+        it at SYNC k0, together with every other joint of the device."""
+        if self.k0 is not None and k + 1 == self.k0:
+            self.master.send(0x400 + self.link.cfg.node_id, b"\x01\x00")
 
     def update(self, k: int) -> None:
         js = self.link.joint_status
@@ -260,7 +263,9 @@ class MotionRuntime:
         for i, d in enumerate(self.drivers):
             if mask >> i & 1:
                 d.prepare(move.location[i], move.inertia[i] if move.inertia else None)
-        k0 = self.master.sync_count + 1  # all joints of the device on the same SYNC
+        # all joints of the device on the same SYNC: the first one whose targets can still be
+        # sent after the next SYNC
+        k0 = self.master.sync_count + 2
         for d in drivers:
             d.start(k0)
         self.device = Device(drivers, k0)
