@@ -150,10 +150,11 @@ def check_limits(tables: Sequence[Sequence[LocationSegment]],
                  limits: Sequence[tuple[float, float]], names: Sequence[str]) -> None:
     """Refuse tables that leave [L1, L2] anywhere; entering a warning track is allowed."""
     for j, (table, (lo, hi)) in enumerate(zip(tables, limits, strict=True)):
+        eps = 1e-9 * (hi - lo)  # rounding of a move that starts or ends at a limit
         for i, seg in enumerate(table):
             a, b = segment_range(seg)
-            if a < lo or b > hi:
-                side = f"below L1 = {lo:g}" if a < lo else f"above L2 = {hi:g}"
-                reached = a if a < lo else b
+            if a < lo - eps or b > hi + eps:
+                side = f"below L1 = {lo:g}" if a < lo - eps else f"above L2 = {hi:g}"
+                reached = a if a < lo - eps else b
                 raise TrajectoryError(f"joint {names[j]}, segment {i}: reaches {reached:.4g}, "
                                       f"{side}")
