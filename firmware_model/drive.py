@@ -141,6 +141,7 @@ class Drive:
         # cyclic synchronous position: linear interpolation between SYNC targets
         self._csp_from = 0.0
         self._csp_to = 0.0
+        self._csp_v0 = 0.0  # demand velocity where the present interpolation began
         self._csp_elapsed_us = 0
         self._csp_valid = False
         # segment-table mode
@@ -188,7 +189,10 @@ class Drive:
     def on_sync(self) -> None:
         """SYNC received (after the synchronous RPDOs have been applied)."""
         if self.mode == MODE_CSP:
-            self._csp_from = self.demand.position if self._csp_valid else self.position
+            if self._csp_valid:  # continue from the demand as it is: C1 across SYNCs
+                self._csp_from, self._csp_v0 = self.demand.position, self.demand.velocity
+            else:
+                self._csp_from, self._csp_v0 = self.position, 0.0
             self._csp_to = self.target_position
             self._csp_elapsed_us = 0
             self._csp_valid = True
@@ -547,14 +551,29 @@ class Drive:
         return 0.0, True
 
     def _csp_interpolate(self, d: Demand) -> None:
-        """Linear interpolation from the last set point to the target latched at SYNC, over
-        the interpolation period 0x60C2 (then hold)."""
-        T = max(self.params.interpolation_period_us, self.dt_us)
-        self._csp_elapsed_us = e = min(self._csp_elapsed_us + self.dt_us, T)
-        span = self._csp_to - self._csp_from
-        d.position = self._csp_from + span * (e / T)
-        d.velocity = 0.0 if e >= T else span / (T * 1e-6)
-        d.acceleration = 0.0
+        """Cubic (Hermite) interpolation from the present demand to the target latched at
+        SYNC over the interpolation period 0x60C2: it starts with the demand's velocity and
+        ends with the slope of this step, so position and velocity demand are continuous
+        across SYNCs (a linear interpolation would step the velocity demand every period and
+        kick the servo's damping term). Reached, the target is held."""
+        T_us = max(self.params.interpolation_period_us, self.dt_us)
+        self._csp_elapsed_us = e = self._csp_elapsed_us + self.dt_us
+        if e > T_us:  # the next SYNC is late: hold the target (at e == T it is just reached,
+            #           with this step's velocity, as the next interpolation begins)
+            d.position, d.velocity, d.acceleration = self._csp_to, 0.0, 0.0
+            self._csp_elapsed_us = T_us + self.dt_us
+            return
+        T = T_us * 1e-6
+        s = e / T_us
+        p0, p1 = self._csp_from, self._csp_to
+        m0, m1 = self._csp_v0 * T, p1 - p0  # tangents (per unit s)
+        s2, s3 = s * s, s * s * s
+        d.position = ((2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0
+                      + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1)
+        d.velocity = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0
+                      + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1) / T
+        d.acceleration = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1
+                          + (6 * s - 2) * m1) / (T * T)
 
     def _limit(self, s: float, v: float) -> tuple[float, float]:
         """The servo's set point from the demand: software limits, then the swing-time tracks.

@@ -94,9 +94,11 @@ class CspDriver:
         self.end_time = sum(s.duration_ms for s in loc) * 1e-3
         self.status = 0
 
-    def hold(self) -> None:
-        """Before enabling: the target is where the joint is (no jump at transition 4)."""
-        self.master.target(self.link.cfg.node_id, self.link.position)
+    def hold(self, gravity: float = 0.0) -> None:
+        """Before enabling: the target is where the joint is (no jump at transition 4), with
+        the gravity load as torque offset so the axis does not sag when its brake opens."""
+        self.master.target(self.link.cfg.node_id, self.link.position,
+                           gravity if self.feed_forward else 0.0)
 
     def start(self, k0: int) -> None:
         self.k0 = k0
@@ -138,7 +140,7 @@ class SegmentDriver(CspDriver):
             raise MoveError(f"joint {link.cfg.name}: drive holds {got} location segments, "
                             f"{len(loc)} were sent")
 
-    def hold(self) -> None:
+    def hold(self, gravity: float = 0.0) -> None:
         pass
 
     def start(self, k0: int) -> None:
@@ -241,8 +243,13 @@ class MotionRuntime:
         if not drivers:
             raise MoveError(f"bit pattern 0x{mask:X} names no joint")
         m = self.master
-        for d in drivers:
-            d.hold()
+        gravity = [0.0] * len(self.drivers)
+        if self.model is not None:
+            _, g = self.model.loading([d.link.position for d in self.drivers])
+            gravity = list(g)
+        for i, d in enumerate(self.drivers):
+            if d in drivers:
+                d.hold(gravity[i])
         for cw in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE):
             for d in drivers:
                 m.controlword(d.link.cfg.node_id, cw, d.mode)
