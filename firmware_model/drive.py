@@ -624,7 +624,11 @@ class Drive:
             goal = self._pp_target if self._pp_target is not None else self.demand.position
             moving = self._pp_target is not None
         elif self.mode == MODE_CSP:
-            goal, moving = self.target_position, False
+            # the set point the drive may reach (a target in a warning track is deflected;
+            # bit 11 says so): reached when the joint is there and the interpolation is done
+            goal = self.set_point
+            interpolating = self._csp_elapsed_us < self.params.interpolation_period_us
+            moving = self._csp_valid and interpolating and self._csp_to != self._csp_from
         else:
             self.target_reached = False
             return

@@ -59,6 +59,19 @@ class ArmModel:
         gravity = np.array([d.qfrc_bias[i] for i in self._dof])
         return inertia, gravity
 
+    def inverse(self, q: Sequence[float], qd: Sequence[float],
+                qdd: Sequence[float]) -> np.ndarray:
+        """Joint torques for the motion (q, qd, qdd): inverse dynamics of the whole arm
+        (inertia with its coupling, Coriolis and centrifugal terms, gravity, damping)."""
+        d = self.data
+        d.qpos[:] = self.model.qpos0
+        d.qvel[:] = 0.0
+        d.qacc[:] = 0.0
+        for adr, dof, a, b, c in zip(self._qadr, self._dof, q, qd, qdd, strict=True):
+            d.qpos[adr], d.qvel[dof], d.qacc[dof] = a, b, c
+        mujoco.mj_inverse(self.model, d)
+        return np.array([d.qfrc_inverse[i] for i in self._dof])
+
     def inertia_tables(self, start: Sequence[float],
                        location: Sequence[Sequence[LocationSegment]]
                        ) -> list[list[InertiaSegment]]:

@@ -31,7 +31,14 @@ from hal_hil.tables import (
     encode_inertia,
     encode_location,
 )
-from hal_hil.trajectory import GoTable, LocationSegment, check_limits, location_tables
+from hal_hil.trajectory import (
+    GoTable,
+    LocationSegment,
+    check_limits,
+    location_tables,
+    plan_at,
+    segment_at,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -59,20 +66,13 @@ class Move:
 
 def _feed_forward(loc: Sequence[LocationSegment], ine: Sequence[InertiaSegment] | None,
                   t: float) -> tuple[float, float]:
-    """Set point and J a + G at time t into a joint's table (held at the end)."""
-    elapsed = 0.0
-    for k, seg in enumerate(loc):
-        T = seg.duration_ms * 1e-3
-        if t < elapsed + T or k == len(loc) - 1:
-            s = min(max((t - elapsed) / T, 0.0), 1.0)
-            p = float(seg.position(s))
-            if ine is None:
-                return p, 0.0
-            a = float(seg.derivative(s, 2)) if s < 1.0 else 0.0
-            i = ine[min(k, len(ine) - 1)]
-            return p, (i.j1 * s + i.j0) * a + (i.g1 * s + i.g0)
-        elapsed += T
-    raise AssertionError("unreachable")
+    """Set point and the seed's J a + G at time t into a joint's table (held at the end)."""
+    p, _, a = plan_at(loc, t)
+    if ine is None:
+        return p, 0.0
+    k, s = segment_at(loc, t)
+    i = ine[min(k, len(ine) - 1)]
+    return p, (i.j1 * s + i.j0) * a + (i.g1 * s + i.g0)
 
 
 class CspDriver:
@@ -104,11 +104,22 @@ class CspDriver:
         self.k0 = k0
         self.status = STARTED | RUNNING
 
-    def on_sync(self, k: int) -> None:
-        """SYNC k went out: send the target the drive latches at SYNC k + 1."""
+    def time_at(self, k: int) -> float | None:
+        """Time into the move of SYNC k + 1 (what is sent after SYNC k), None if not due."""
         if self.k0 is None or k + 1 < self.k0 or not self.status & RUNNING:
+            return None
+        return (k + 1 - self.k0) * self.master.cfg.sync_period_us * 1e-6
+
+    def on_sync(self, k: int, torque: float | None = None) -> None:
+        """SYNC k went out: send the target the drive latches at SYNC k + 1, with ``torque``
+        (from the runtime's inverse dynamics) or the seed's J a + G as torque offset."""
+        t = self.time_at(k)
+        if t is None:
             return
-        t = (k + 1 - self.k0) * self.master.cfg.sync_period_us * 1e-6
+        if torque is not None:
+            self.master.target(self.link.cfg.node_id, plan_at(self.loc, t)[0],
+                               torque if self.feed_forward else 0.0)
+            return
         p, tau = _feed_forward(self.loc, self.ine if self.feed_forward else None, t)
         self.master.target(self.link.cfg.node_id, p, tau)
 
@@ -147,7 +158,7 @@ class SegmentDriver(CspDriver):
         self.k0 = k0
         self.status = STARTED | RUNNING
 
-    def on_sync(self, k: int) -> None:
+    def on_sync(self, k: int, torque: float | None = None) -> None:
         """Arm the table (0x2300 bit 0 by RPDO3) right after SYNC k0 - 1: the drive starts
         it at SYNC k0, together with every other joint of the device."""
         if self.k0 is not None and k + 1 == self.k0:
@@ -208,7 +219,30 @@ class MotionRuntime:
             return
         for d in dev.drivers:
             d.update(k)
-            d.on_sync(k)
+        torques = self._inverse_dynamics(dev, k)
+        for d in dev.drivers:
+            d.on_sync(k, None if torques is None else torques[self.drivers.index(d)])
+
+    def _inverse_dynamics(self, dev: Device, k: int) -> list[float] | None:
+        """Torques for the whole arm's planned motion at the next SYNC (CSP joints of the
+        device move, the others hold where they are); None without a model."""
+        if self.model is None:
+            return None
+        q, qd, qdd = [], [], []
+        any_due = False
+        for d in self.drivers:
+            t = d.time_at(k) if d in dev.drivers and d.mode == MODE_CSP else None
+            if t is None:
+                q.append(d.link.position)
+                qd.append(0.0)
+                qdd.append(0.0)
+            else:
+                any_due = True
+                p, v, a = plan_at(d.loc, t)
+                q.append(p)
+                qd.append(v)
+                qdd.append(a)
+        return list(self.model.inverse(q, qd, qdd)) if any_due else None
 
     def _fail(self, link: JointLink, why: str) -> None:
         dev = self.device
@@ -254,9 +288,12 @@ class MotionRuntime:
             for d in drivers:
                 m.controlword(d.link.cfg.node_id, cw, d.mode)
         try:
+            # enabled, brakes open and settled where they hold (target reached), so a move
+            # starts from rest and not from the transient of a brake letting go
             m.clock.wait_until(lambda: all(
                 d.link.statusword & SW_OE_MASK == SW_OE
-                and (d.mode != MODE_CSP or d.link.statusword & SW_FOLLOWING)
+                and (d.mode != MODE_CSP or (d.link.statusword & SW_FOLLOWING
+                                            and d.link.statusword & SW_TARGET_REACHED))
                 for d in drivers), timeout_s, "Operation enabled with the brakes open")
         except HostTimeoutError as exc:
             bad = [d.link.cfg.name for d in drivers

@@ -135,6 +135,28 @@ def location_tables(go: GoTable) -> list[list[LocationSegment]]:
     return tables
 
 
+def segment_at(table: Sequence[LocationSegment], t: float) -> tuple[int, float]:
+    """The segment a joint's table is in at time t (s since its start) and the normalised
+    time in it; past the end: the last segment at s = 1."""
+    start = 0.0
+    for k, seg in enumerate(table):
+        T = seg.duration_ms * 1e-3
+        if t < start + T:
+            return k, max(0.0, (t - start) / T)
+        start += T
+    return len(table) - 1, 1.0
+
+
+def plan_at(table: Sequence[LocationSegment], t: float) -> tuple[float, float, float]:
+    """Position, velocity and acceleration a joint's table asks for at time t."""
+    k, s = segment_at(table, t)
+    seg = table[k]
+    if s >= 1.0 and k == len(table) - 1:
+        return float(seg.position(1.0)), 0.0, 0.0
+    return (float(seg.position(s)), float(seg.derivative(s, 1)),
+            float(seg.derivative(s, 2)))
+
+
 def segment_range(seg: LocationSegment) -> tuple[float, float]:
     """Exact minimum and maximum of a segment's position over s in [0, 1]."""
     c = np.array(seg.coefficients)
