@@ -73,7 +73,7 @@ def bench_sync(n: int) -> float:
     return elapsed / n * 1e6
 
 
-def bench_download(segments: int) -> dict:
+def bench_download(segments: int, block: bool = False) -> dict:
     joint = RigidJoint()
     node = ServoNode(NODE, joint)
     link = VirtualLink([node], joint.step)
@@ -84,13 +84,18 @@ def bench_download(segments: int) -> dict:
          range(segments)])
     mark = len(link.frames)
     t0 = time.perf_counter()
-    master.sdo[0x2100].raw = table
+    if block:
+        with master.sdo.open(0x2100, 0, "wb", size=len(table), block_transfer=True) as f:
+            f.write(table)
+    else:
+        master.sdo[0x2100].raw = table
     wall = time.perf_counter() - t0
     frames = link.frames[mark:]
     assert master.sdo[0x2101].raw == segments
     bits = sum(frame_bits(c, d) for _, c, d in frames)
     minimum = payload_minimum_frames(len(table))
     return {
+        "transfer": "block" if block else "segmented",
         "segments": segments,
         "payload_bytes": len(table),
         "frames": len(frames),
@@ -121,6 +126,7 @@ def main() -> None:
         "sync_cycle_us_median": round(statistics.median(syncs), 2),
         "sync_cycle_us_min": round(min(syncs), 2),
         "segment_download": bench_download(50),
+        "segment_download_block": bench_download(50, block=True),
     }
     print(json.dumps(out, indent=2))
 

@@ -25,10 +25,12 @@ import canopen
 from canopen import objectdictionary as odmod
 from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError, SdoServer
+from canopen.sdo.base import CrcXmodem
 from canopen.sdo.constants import (
     REQUEST_DOWNLOAD,
     REQUEST_SEGMENT_DOWNLOAD,
     REQUEST_SEGMENT_UPLOAD,
+    REQUEST_BLOCK_DOWNLOAD,
     REQUEST_UPLOAD,
 )
 
@@ -44,6 +46,7 @@ ABORT_MAX_LESS_MIN = 0x06090036
 ABORT_STATE = 0x08000022
 ABORT_COMMAND = 0x05040001
 ABORT_OUT_OF_MEMORY = 0x05040005
+ABORT_CRC = 0x05040004
 ABORT_LENGTH = 0x06070010
 MAX_TRANSFER = 65536  # largest segmented download the server buffers
 
@@ -74,6 +77,12 @@ class DriveSdoServer(SdoServer):
     def on_request(self, can_id: int, data: bytes, timestamp: float) -> None:
         if len(data) != 8:
             return  # CiA 301: SDO frames have DLC 8; anything else is not an SDO request
+        if self._active == "block":
+            self._block_segment(data)
+            return
+        if self._active == "block end":
+            self._block_end(data)
+            return
         ccs = data[0] & 0xE0
         if (ccs == REQUEST_SEGMENT_DOWNLOAD and self._active != "download") \
                 or (ccs == REQUEST_SEGMENT_UPLOAD and self._active != "upload"):
@@ -113,8 +122,79 @@ class DriveSdoServer(SdoServer):
             self._active = None if r & 0x02 else "upload"
         elif ccs == REQUEST_SEGMENT_UPLOAD:
             self._active = None if r & 0x01 else "upload"
-        else:
+        elif ccs != REQUEST_BLOCK_DOWNLOAD:  # (block_download keeps its own state)
             self._active = None
+
+    # ---- block download (CiA 301 7.2.4.3.9): canopen's server has none -----------------------
+    BLKSIZE = 127
+
+    def block_download(self, data: bytes) -> None:
+        """Initiate: check the target, answer with our block size (CRC supported)."""
+        command, index, subindex = struct.unpack_from("<BHB", data)
+        self._index, self._subindex = index, subindex
+        if command & 0x01:  # an end request outside a transfer
+            self.abort(ABORT_COMMAND)
+            return
+        try:
+            self._node.check_writable(index, subindex)
+        except SdoAbortedError as exc:
+            self.abort(exc.code)
+            return
+        self._expected = struct.unpack_from("<I", data, 4)[0] if command & 0x02 else None
+        if self._expected is not None and self._expected > MAX_TRANSFER:
+            self.abort(ABORT_OUT_OF_MEMORY)
+            return
+        self._block_crc = bool(command & 0x04)
+        self._buffer = bytearray()
+        self._seq = 0
+        self._last_seq_bytes = 0
+        response = bytearray(8)
+        struct.pack_into("<BHBB", response, 0, 0xA4, index, subindex, self.BLKSIZE)
+        self.send_response(response)
+        self._active = "block"
+
+    def _block_segment(self, data: bytes) -> None:
+        if data[0] == 0x80:  # the client aborts (sequence number 0 does not exist)
+            self._active = None
+            return
+        seq, last = data[0] & 0x7F, data[0] & 0x80
+        if seq == self._seq + 1:  # in sequence: keep it; out of sequence: ignore it
+            self._seq = seq
+            self._buffer.extend(data[1:8])
+            if len(self._buffer) > MAX_TRANSFER + 7:
+                self.abort(ABORT_OUT_OF_MEMORY)
+                return
+        if seq == self.BLKSIZE or last:
+            ack = bytes([0xA2, self._seq, self.BLKSIZE, 0, 0, 0, 0, 0])
+            complete = last and self._seq == seq
+            self._seq = 0
+            self._active = "block end" if complete else "block"
+            self._send(self.tx_cobid, ack)
+
+    def _block_end(self, data: bytes) -> None:
+        self._active = None
+        if data[0] & 0xE3 != 0xC1:
+            self.abort(ABORT_COMMAND)
+            return
+        unused = (data[0] >> 2) & 0x7
+        if unused:
+            del self._buffer[-unused:]
+        if self._block_crc:
+            crc = CrcXmodem()
+            crc.process(bytes(self._buffer))
+            if crc.final() != struct.unpack_from("<H", data, 1)[0]:
+                self.abort(ABORT_CRC)
+                return
+        if self._expected is not None and len(self._buffer) != self._expected:
+            self.abort(ABORT_LENGTH)
+            return
+        try:
+            self._node.set_data(self._index, self._subindex, bytes(self._buffer),
+                                check_writable=True)
+        except SdoAbortedError as exc:
+            self.abort(exc.code)
+            return
+        self._send(self.tx_cobid, bytes([0xA1, 0, 0, 0, 0, 0, 0, 0]))
 
     def send_response(self, response: bytes) -> None:
         self._last_response = response[0]

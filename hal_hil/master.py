@@ -237,6 +237,23 @@ class Master:
             raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}) did not answer "
                               f"0x{index:04X}:{sub:02X}: {exc}") from None
 
+    def download_block(self, link: JointLink, index: int, sub: int, data: bytes) -> None:
+        """A large object by SDO block download (about one frame per 7 bytes, one answer per
+        127 frames); a drive that has no block transfer gets a segmented one instead."""
+        try:
+            with link.node.sdo.open(index, sub, "wb", size=len(data),
+                                    block_transfer=True) as stream:
+                stream.write(data)
+        except canopen.SdoAbortedError as exc:
+            if exc.code == 0x05040001:  # block transfer not supported: segmented
+                self._sdo_write(link, index, sub, data)
+                return
+            raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}) refused "
+                              f"0x{index:04X}:{sub:02X} ({len(data)} bytes): {exc}") from None
+        except canopen.SdoCommunicationError as exc:
+            raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}) did not answer "
+                              f"0x{index:04X}:{sub:02X}: {exc}") from None
+
     def _sdo_read(self, link: JointLink, index: int, sub: int = 0) -> int | float:
         try:
             return self._od_var(link, index, sub).decode_raw(link.node.sdo.upload(index, sub))

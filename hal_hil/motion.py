@@ -143,9 +143,9 @@ class SegmentDriver(CspDriver):
     def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
         super().prepare(loc, ine)
         m, link = self.master, self.link
-        m._sdo_write(link, LOCATION_TABLE_INDEX, 0, encode_location(loc))
+        m.download_block(link, LOCATION_TABLE_INDEX, 0, encode_location(loc))
         if ine is not None:
-            m._sdo_write(link, INERTIA_TABLE_INDEX, 0, encode_inertia(ine))
+            m.download_block(link, INERTIA_TABLE_INDEX, 0, encode_inertia(ine))
         got = m._sdo_read(link, LOCATION_TABLE_INDEX + 1)
         if got != len(loc):
             raise MoveError(f"joint {link.cfg.name}: drive holds {got} location segments, "

@@ -284,3 +284,50 @@ def test_garbage_frames_do_not_stop_the_node(frames):
         rig.run(ticks=1)
     rig.run(0.01, sync_period_us=5000)
     assert rig.master.sdo[0x1000].raw == 0x00020192
+
+
+def _table(n: int) -> bytes:
+    from firmware_model.segments import LocationSegment, encode_location_table
+
+    return encode_location_table([LocationSegment((0, 0, 0, 0, 0.01 * i, 0.001 * i), 100, i)
+                                  for i in range(n)])
+
+
+def test_sdo_block_download_of_a_table(rig):
+    table = _table(50)
+    m = mark(rig)
+    with rig.master.sdo.open(0x2100, 0, "wb", size=len(table), block_transfer=True) as f:
+        f.write(table)
+    frames = rig.link.frames[m:]
+    assert rig.master.sdo[0x2101].raw == 50 and rig.master.sdo[0x2100].raw == table
+    assert len(frames) <= 240  # 229 data frames, 2 acks, initiate and end with answers
+
+
+def test_block_download_refusals_keep_the_old_table(rig):
+    good = _table(3)
+    rig.master.sdo[0x2100].raw = good
+    sdo = 0x600 + NODE_ID
+
+    def block(data: bytes, crc_ok: bool = True, announce: int | None = None) -> int:
+        from canopen.sdo.base import CrcXmodem
+
+        size = len(data) if announce is None else announce
+        rig.link.deliver(sdo, bytes([0xC6, 0x00, 0x21, 0]) + struct.pack("<I", size))
+        chunks = [data[i:i + 7] for i in range(0, len(data), 7)]
+        for k, c in enumerate(chunks, 1):
+            rig.link.deliver(sdo, bytes([k | (0x80 if k == len(chunks) else 0)])
+                             + c.ljust(7, b"\0"))
+        crc = CrcXmodem()
+        crc.process(data)
+        value = crc.final() if crc_ok else crc.final() ^ 0xFFFF
+        unused = 7 - len(chunks[-1])
+        rig.link.deliver(sdo, bytes([0xC1 | unused << 2]) + struct.pack("<H", value) + bytes(5))
+        reply = sent(rig, 0x580 + NODE_ID)[-1]
+        return struct.unpack_from("<I", reply, 4)[0] if reply[0] == 0x80 else reply[0]
+
+    assert block(_table(5), crc_ok=False) == 0x05040004  # CRC error
+    assert block(_table(5), announce=64) == 0x06070010  # not the announced size
+    assert block(b"\x01" * 33) == 0x06070010  # not a whole number of records
+    assert rig.master.sdo[0x2100].raw == good
+    assert block(_table(5)) == 0xA1  # and a good one is taken
+    assert rig.master.sdo[0x2101].raw == 5
