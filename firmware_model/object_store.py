@@ -27,10 +27,10 @@ from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError, SdoServer
 from canopen.sdo.base import CrcXmodem
 from canopen.sdo.constants import (
+    REQUEST_BLOCK_DOWNLOAD,
     REQUEST_DOWNLOAD,
     REQUEST_SEGMENT_DOWNLOAD,
     REQUEST_SEGMENT_UPLOAD,
-    REQUEST_BLOCK_DOWNLOAD,
     REQUEST_UPLOAD,
 )
 
