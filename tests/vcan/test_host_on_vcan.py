@@ -1,0 +1,78 @@
+"""vcan tier: the host (hal_hil's master, real time, SYNC from the kernel's broadcast manager)
+drives hal-sim's six drives on vcan0 through a CSP move; candump captures the bus."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from hal_hil.clock import WallClock
+from hal_hil.config import load_robot_config
+from hal_hil.master import Master
+from hal_hil.motion import STARTED, TERMINATED, MotionRuntime
+from hal_hil.trajectory import GoTable, Via
+from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
+
+pytestmark = pytest.mark.vcan
+ROOT = Path(__file__).resolve().parents[2]
+
+if not _vcan_up():
+    pytest.skip("no SocketCAN vcan0 here: run this tier with tools/vcan-vm",
+                allow_module_level=True)
+
+
+def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
+    text = (ROOT / "configs" / "robot.yaml").read_text()
+    text = text.replace("interface: inproc", "interface: socketcan").replace(
+        "channel: arm", "channel: vcan0")
+    cfg_path = tmp_path / "robot.yaml"
+    cfg_path.write_text(text)
+    for name in ("servo_drive.eds", "stanford_arm.xml"):
+        (tmp_path / name).write_text((ROOT / "configs" / name).read_text())
+    cfg = load_robot_config(cfg_path)
+    log = tmp_path / "candump.log"
+    with log.open("w") as out:
+        candump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=out)
+    sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--interface", "socketcan",
+                            "--channel", "vcan0"], cwd=ROOT, stderr=subprocess.PIPE, text=True,
+                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    bus = can.Bus(interface="socketcan", channel="vcan0")
+    master = Master(cfg, bus, WallClock())
+    try:
+        time.sleep(2.0)  # hal-sim up (its boot-ups are missed: the master resets the nodes)
+        master.boot(timeout_s=20)
+        master.start_sync()
+        time.sleep(0.3)
+        rt = MotionRuntime(master)  # no dynamics model: the drives' PID alone
+        q0 = np.array([link.position for link in master.joints.values()])
+        go = GoTable(tuple(q0), (Via(tuple(q0 + [0.2, 0.1, 0.05, 0.3, -0.2, 0.4]), 1500, 1),))
+        device = rt.start_move(rt.prepare_move(go), 0b111111)
+        rt.wait(device, 20.0)
+        assert device.status() == {n: STARTED | TERMINATED for n in rt.names}
+        rest = rt.terminate(device, timeout_s=5.0)
+        goal = np.array(go.vias[-1].positions)
+        assert np.abs(np.array(list(rest.values())) - goal).max() < 0.01
+    finally:
+        master.close()
+        bus.shutdown()
+        sim.send_signal(signal.SIGINT)
+        try:
+            sim.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            sim.kill()
+        candump.send_signal(signal.SIGINT)
+        candump.wait(timeout=5)
+    lines = log.read_text().splitlines()
+    assert lines and all(LINE.match(line) for line in lines)
+    ids = [int(line.split()[2].split("#")[0], 16) for line in lines]
+    assert ids.count(0x080) > 100  # SYNC from the broadcast manager
+    assert sum(1 for i in ids if 0x301 <= i <= 0x306) > 6 * 100  # targets streamed
+    assert ids.count(0x77F) >= 10  # the master's heartbeat
