@@ -21,16 +21,18 @@ class EmbeddedRobot:
 
     def __init__(self, robot: str | Path = CONFIGS / "robot.yaml",
                  rack: str | Path = CONFIGS / "stanford_arm.yaml",
-                 candump: str | Path | None = None) -> None:
+                 candump: str | Path | None = None, with_master: bool = True) -> None:
         from sim_bridge.embedded import EmbeddedArm  # the explicit launcher's one import
 
         self.config: RobotConfig = load_robot_config(robot)
         self.arm = EmbeddedArm(rack, candump=candump)
         self.clock = VirtualClock(self.arm.wire)
-        self.master = Master(self.config, self.arm.host_bus, self.clock)
+        self.master = Master(self.config, self.arm.host_bus, self.clock) if with_master \
+            else None
 
     def close(self) -> None:
-        self.master.close()
+        if self.master is not None:
+            self.master.close()
         self.arm.close()
 
     def __enter__(self) -> EmbeddedRobot:
