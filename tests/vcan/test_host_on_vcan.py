@@ -53,7 +53,8 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
         time.sleep(0.3)
         rt = MotionRuntime(master)  # no dynamics model: the drives' PID alone
         q0 = np.array([link.position for link in master.joints.values()])
-        go = GoTable(tuple(q0), (Via(tuple(q0 + [0.2, 0.1, 0.05, 0.3, -0.2, 0.4]), 1500, 1),))
+        goal = q0 + np.array([0.2, 0.1, 0.05, 0.3, -0.2, 0.4])
+        go = GoTable(tuple(q0), (Via(tuple(goal), 1500, 1),))
         device = rt.start_move(rt.prepare_move(go), 0b111111)
         rt.wait(device, 20.0)
         assert device.status() == {n: STARTED | TERMINATED for n in rt.names}
