@@ -142,6 +142,8 @@ class Drive:
         self._csp_from = 0.0
         self._csp_to = 0.0
         self._csp_v0 = 0.0  # demand velocity where the present interpolation began
+        self._csp_c = (0.0, 0.0, 0.0, 0.0)  # cubic in s: c3, c2, c1, c0
+        self._csp_T = 0.01
         self._csp_elapsed_us = 0
         self._csp_valid = False
         # segment-table mode
@@ -196,6 +198,12 @@ class Drive:
             self._csp_to = self.target_position
             self._csp_elapsed_us = 0
             self._csp_valid = True
+            # the cubic's coefficients in s = t / T, once per SYNC (the ticks only evaluate)
+            T = max(self.params.interpolation_period_us, self.dt_us) * 1e-6
+            p0, p1, m0 = self._csp_from, self._csp_to, self._csp_v0 * T
+            m1 = p1 - p0
+            self._csp_c = (2 * p0 + m0 - 2 * p1 + m1, -3 * p0 - 2 * m0 + 3 * p1 - m1, m0, p0)
+            self._csp_T = T
         if self.segment_armed and self.brake.is_open and self._running_enabled():
             self._start_segments()
 
@@ -563,17 +571,14 @@ class Drive:
             d.position, d.velocity, d.acceleration = self._csp_to, 0.0, 0.0
             self._csp_elapsed_us = T_us + self.dt_us
             return
-        T = T_us * 1e-6
+        T = self._csp_T
         s = e / T_us
-        p0, p1 = self._csp_from, self._csp_to
-        m0, m1 = self._csp_v0 * T, p1 - p0  # tangents (per unit s)
-        s2, s3 = s * s, s * s * s
-        d.position = ((2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0
-                      + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1)
-        d.velocity = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0
-                      + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1) / T
-        d.acceleration = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1
-                          + (6 * s - 2) * m1) / (T * T)
+        c3, c2, c1, c0 = self._csp_c
+        # exactly the target at the end (the polynomial would round next to it, and a joint
+        # at rest would look as if it were still moving)
+        d.position = self._csp_to if e == T_us else ((c3 * s + c2) * s + c1) * s + c0
+        d.velocity = ((3 * c3 * s + 2 * c2) * s + c1) / T
+        d.acceleration = (6 * c3 * s + 2 * c2) / (T * T)
 
     def _limit(self, s: float, v: float) -> tuple[float, float]:
         """The servo's set point from the demand: software limits, then the swing-time tracks.
