@@ -16,10 +16,8 @@ import json
 
 import numpy as np
 
-from hal_hil.dynamics import ArmModel
 from hal_hil.embedded import EmbeddedRobot
-from hal_hil.motion import MotionRuntime
-from hal_hil.trajectory import GoTable, Via
+from hal_hil.motion import MotionRuntime, go_from_here
 
 OFFSETS = [np.array([0.5, -0.5, 0.2, 1.2, -0.8, 1.5]), np.array([1.0, -0.9, 0.35, 2.0, -1.2, 2.5])]
 
@@ -40,15 +38,8 @@ def planned(move, t: float) -> np.ndarray:
 def run(feed_forward: bool) -> np.ndarray:
     with EmbeddedRobot() as robot:
         m = robot.master
-        m.boot()
-        m.start_sync()
-        robot.clock.sleep(0.05)
-        names = [j.name for j in robot.config.joints]
-        rt = MotionRuntime(m, ArmModel(robot.config.model, names))
-        q0 = np.array([link.position for link in m.joints.values()])
-        go = GoTable(tuple(q0), tuple(Via(tuple(q0 + off), 600, i + 1)
-                                      for i, off in enumerate(OFFSETS)))
-        move = rt.prepare_move(go)
+        rt = MotionRuntime.running(m)
+        move = rt.prepare_move(go_from_here(rt.positions(), OFFSETS, 600))
         for d in rt.drivers:
             d.feed_forward = feed_forward
         device = rt.start_move(move, 0b111111)

@@ -19,14 +19,12 @@ import sys
 from pathlib import Path
 
 import can
-import numpy as np
 
 from hal_hil.clock import HostTimeoutError, WallClock
 from hal_hil.config import ConfigError, load_robot_config
-from hal_hil.dynamics import ArmModel
 from hal_hil.master import Master, MasterError
-from hal_hil.motion import STARTED, TERMINATED, MotionRuntime, MoveError
-from hal_hil.trajectory import GoTable, TrajectoryError, Via
+from hal_hil.motion import STARTED, TERMINATED, MotionRuntime, MoveError, go_from_here
+from hal_hil.trajectory import TrajectoryError
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 NAMES = {0x01: "STARTED", 0x02: "RUNNING", 0x04: "TERMINATED", 0x08: "ERROR", 0x10: "STOPPED"}
@@ -94,17 +92,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(cfg, master: Master, clock, duration: float) -> int:
-    master.boot()
-    master.start_sync()
-    clock.sleep(0.1)
-    names = [j.name for j in cfg.joints]
-    model = ArmModel(cfg.model, names) if cfg.model is not None else None
-    rt = MotionRuntime(master, model)
-    q0 = np.array([link.position for link in master.joints.values()])
-    offsets = [np.array([0.3, 0.2, 0.1, 0.4, -0.3, 0.5]),
-               np.array([0.6, 0.4, 0.25, 0.8, -0.6, 1.0])]
-    go = GoTable(tuple(q0), tuple(Via(tuple(q0 + off[:len(q0)]), round(duration * 1000), i + 1)
-                                  for i, off in enumerate(offsets)))
+    rt = MotionRuntime.running(master, settle_s=0.1)
+    names = rt.names
+    offsets = [[0.3, 0.2, 0.1, 0.4, -0.3, 0.5], [0.6, 0.4, 0.25, 0.8, -0.6, 1.0]]
+    go = go_from_here(rt.positions(), [off[:len(names)] for off in offsets],
+                      round(duration * 1000))
     move = rt.prepare_move(go)
     print(f"booted {len(master.joints)} drives; move of {len(go.vias)} segments prepared "
           f"({', '.join(sorted({j.mode for j in cfg.joints}))})")

@@ -34,6 +34,7 @@ from hal_hil.tables import (
 from hal_hil.trajectory import (
     GoTable,
     LocationSegment,
+    Via,
     check_limits,
     location_tables,
     plan_at,
@@ -196,7 +197,28 @@ class Device:
         return self.rcount == 0
 
 
+def go_from_here(start: Sequence[float], offsets: Sequence[Sequence[float]],
+                 duration_ms: int) -> GoTable:
+    """A GO table through vias at ``offsets`` from ``start``, THEN tags 1, 2, ..."""
+    return GoTable(tuple(float(q) for q in start), tuple(
+        Via(tuple(float(q) + float(o) for q, o in zip(start, off, strict=True)), duration_ms,
+            i + 1) for i, off in enumerate(offsets)))
+
+
 class MotionRuntime:
+    @classmethod
+    def running(cls, master: Master, settle_s: float = 0.05) -> MotionRuntime:
+        """Boot the robot, produce SYNC, let it settle; with the config's dynamics model."""
+        master.boot()
+        master.start_sync()
+        master.clock.sleep(settle_s)
+        cfg = master.cfg
+        model = ArmModel(cfg.model, [j.name for j in cfg.joints]) if cfg.model else None
+        return cls(master, model)
+
+    def positions(self) -> list[float]:
+        return [d.link.position for d in self.drivers]
+
     def __init__(self, master: Master, model: ArmModel | None = None) -> None:
         self.master = master
         self.model = model

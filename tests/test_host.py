@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 
 from hal_hil.config import ConfigError, load_robot_config
-from hal_hil.dynamics import ArmModel
 from hal_hil.embedded import CONFIGS, EmbeddedRobot
 from hal_hil.master import MasterError
-from hal_hil.motion import ERROR, STARTED, STOPPED, TERMINATED, MotionRuntime
+from hal_hil.motion import ERROR, STARTED, STOPPED, TERMINATED, MotionRuntime, go_from_here
 from hal_hil.trajectory import GoTable, TrajectoryError, Via
 
 OFFSETS = [np.array([0.3, 0.2, 0.1, 0.4, -0.3, 0.5]), np.array([0.6, 0.4, 0.25, 0.8, -0.6, 1.0])]
@@ -30,16 +29,8 @@ def robot_yaml(tmp_path: Path, mode: str) -> Path:
 
 
 def start(robot: EmbeddedRobot) -> tuple[MotionRuntime, GoTable]:
-    m = robot.master
-    m.boot()
-    m.start_sync()
-    robot.clock.sleep(0.05)
-    names = [j.name for j in robot.config.joints]
-    rt = MotionRuntime(m, ArmModel(robot.config.model, names))
-    q0 = np.array([link.position for link in m.joints.values()])
-    go = GoTable(tuple(q0), tuple(Via(tuple(q0 + off), 800, tag + 1)
-                                  for tag, off in enumerate(OFFSETS)))
-    return rt, go
+    rt = MotionRuntime.running(robot.master)
+    return rt, go_from_here(rt.positions(), OFFSETS, 800)
 
 
 def track(robot: EmbeddedRobot, rt: MotionRuntime, device, move) -> np.ndarray:
