@@ -20,8 +20,9 @@ from filterpy.kalman import KalmanFilter
 
 @dataclass
 class JointControlBlock:
-    """THETA (current joint angle), velocity, TORQUE, DRIVE (the mode the drive is in) and
-    TRAJ (the segment being followed), as the seed's joint control block."""
+    """THETA (current joint angle), velocity, TORQUE (the torque commanded as feed-forward),
+    DRIVE (the mode the drive reports) and TRAJ (the segment being followed), as the seed's
+    joint control block."""
 
     name: str
     theta: float = 0.0

@@ -35,6 +35,8 @@ from hal_hil.estimation import JointEstimator
 logger = logging.getLogger(__name__)
 
 PDO_INVALID = 0x80000000
+DRIVE_MODES = {0: "none", 1: "profile position", 8: "cyclic synchronous position",
+               -1: "segment tables"}
 
 
 class MasterError(RuntimeError):
@@ -138,13 +140,15 @@ class Master:
         link.statusword, link.position_counts, link.mode_display = struct.unpack_from(
             "<HiB", data)
         link.tpdo_count += 1
-        link.estimator.update(link.position)
+        jcb = link.estimator.update(link.position)
+        jcb.drive = DRIVE_MODES.get(link.mode_display, f"mode {link.mode_display}")
 
     def _on_tpdo3(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if len(data) < 7:
             return
         link = self.joints[can_id - 0x380]
         link.joint_status, link.segment, link.then_tag = struct.unpack_from("<BHH", data)
+        link.estimator.jcb.traj = link.segment
 
     def _mark_lost(self, link: JointLink) -> None:
         if not link.lost:
@@ -178,6 +182,7 @@ class Master:
         counts = round(position * link.cfg.counts_per_unit)
         permille = round(torque_offset / link.rated_torque * 1000.0)
         permille = max(-32768, min(32767, permille))
+        link.estimator.jcb.torque = permille * link.rated_torque / 1000.0  # commanded
         self.send(0x300 + node_id, struct.pack("<ih", counts, permille))
 
     def _sync(self) -> None:

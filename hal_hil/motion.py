@@ -117,6 +117,7 @@ class CspDriver:
         t = self.time_at(k)
         if t is None:
             return
+        self.link.estimator.jcb.traj = segment_at(self.loc, t)[0]
         if torque is not None:
             self.master.target(self.link.cfg.node_id, plan_at(self.loc, t)[0],
                                torque if self.feed_forward else 0.0)

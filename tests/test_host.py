@@ -192,3 +192,16 @@ def test_segment_mode_starts_every_joint_on_the_same_sync(tmp_path):
         assert len(elapsed) == 1 and elapsed.pop() > 0
         rt.wait(device, 5.0)
         assert {link.then_tag for link in robot.master.joints.values()} == {2}
+
+
+def test_joint_control_blocks_follow_the_move():
+    with EmbeddedRobot() as robot:
+        rt, go = start(robot)
+        device = rt.start_move(rt.prepare_move(go), 0b111111)
+        robot.clock.sleep(1.2)  # into the second segment
+        jcb = robot.master.joints[2].estimator.jcb
+        assert jcb.drive == "cyclic synchronous position" and jcb.traj == 1
+        assert abs(jcb.torque) > 10.0  # the shoulder's feed-forward carries the boom
+        assert jcb.velocity != 0.0 and jcb.theta == pytest.approx(
+            robot.master.joints[2].position, abs=0.01)
+        rt.wait(device, 5.0)
