@@ -295,7 +295,10 @@ class MotionRuntime:
         inertia = self.model.inertia_tables(go.start, loc) if self.model is not None else None
         return Move(go, loc, inertia)
 
-    def enable(self, mask: int, timeout_s: float = 2.0) -> list[CspDriver]:
+    enable_timeout_s = 2.0  # real time on a loaded machine may want more
+
+    def enable(self, mask: int, timeout_s: float | None = None) -> list[CspDriver]:
+        timeout_s = self.enable_timeout_s if timeout_s is None else timeout_s
         drivers = [d for i, d in enumerate(self.drivers) if mask >> i & 1]
         if not drivers:
             raise MoveError(f"bit pattern 0x{mask:X} names no joint")

@@ -147,7 +147,9 @@ class Rack:
         if can_id == self.nodes[0].sync_cob_id and not msg.is_remote_frame and len(data) <= 1:
             self._sync(data)
             return
-        self.poll()
+        # (no free-running here: after the process was starved, the frames queued behind this
+        # one may be the very SYNCs that prove the master alive; the idle loop and the
+        # virtual-time timer decide when SYNC is really missing)
         if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in (
                 n.sync_cob_id for n in self.nodes):
             for n in self.nodes:
@@ -224,6 +226,10 @@ class Rack:
         if self.free_running or self.last_sync_us is None:
             self._catch_up(now)
             self.time_us = max(self.time_us, now - self.servo_us)
+        elif now - self.time_us > self.max_lag_us:  # this process was starved: skip ahead
+            skipped = (now - self.time_us) // self.servo_us
+            self.dropped_ticks += skipped
+            self.time_us += skipped * self.servo_us
         self.free_running = False
         self.last_sync_us = now
         self.syncs += 1
@@ -231,8 +237,9 @@ class Rack:
             n.sync_received()
         for n in self.nodes:
             n.transmit_sync_pdos()
-        target = now + self.expected_sync_period_us()
-        while self.time_us + self.servo_us <= target:
+        # exactly one SYNC period of servo ticks per SYNC: the drives' time moves with the
+        # master's SYNC, whatever the delay with which this process saw it
+        for _ in range(max(1, self.expected_sync_period_us() // self.servo_us)):
             self._tick()
         self._report_states()
         if self._channel is not None and not self._free_run_armed:

@@ -33,6 +33,10 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
     text = (ROOT / "configs" / "robot.yaml").read_text()
     text = text.replace("interface: inproc", "interface: socketcan").replace(
         "channel: arm", "channel: vcan0")
+    # one guest CPU for hal-sim, this test and candump: wider heartbeat margins than the
+    # defaults, so that a busy host machine does not read as a lost drive
+    text = text.replace("node_timeout_ms: 350", "node_timeout_ms: 1500").replace(
+        "drive_timeout_ms: 500", "drive_timeout_ms: 2000")
     cfg_path = tmp_path / "robot.yaml"
     cfg_path.write_text(text)
     for name in ("servo_drive.eds", "stanford_arm.xml"):
@@ -52,21 +56,27 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
         master.start_sync()
         time.sleep(0.3)
         rt = MotionRuntime(master)  # no dynamics model: the drives' PID alone
+        rt.enable_timeout_s = 10.0  # one guest CPU shared by three processes
         q0 = np.array([link.position for link in master.joints.values()])
         goal = q0 + np.array([0.2, 0.1, 0.05, 0.3, -0.2, 0.4])
         go = GoTable(tuple(q0), (Via(tuple(goal), 1500, 1),))
         device = rt.start_move(rt.prepare_move(go), 0b111111)
         rt.wait(device, 20.0)
         assert device.status() == {n: STARTED | TERMINATED for n in rt.names}
-        rest = rt.terminate(device, timeout_s=5.0)
+        rest = rt.terminate(device, timeout_s=10.0)
         goal = np.array(go.vias[-1].positions)
         assert np.abs(np.array(list(rest.values())) - goal).max() < 0.01
+    except BaseException:
+        statuses = {n: hex(link.statusword) for n, link in master.joints.items()}
+        print("statuswords:", statuses, "emcy:", {n: link.emcy_log for n, link in
+                                                 master.joints.items()}, file=sys.stderr)
+        raise
     finally:
         master.close()
         bus.shutdown()
         sim.send_signal(signal.SIGINT)
         try:
-            sim.communicate(timeout=20)
+            print("hal-sim said:", sim.communicate(timeout=20)[1][-3000:], file=sys.stderr)
         except subprocess.TimeoutExpired:
             sim.kill()
         candump.send_signal(signal.SIGINT)
