@@ -117,6 +117,7 @@ class Rack:
         for node in self.nodes:
             node.now_us = self.time_us
             node.power_on()
+        self._tick()  # self-test done: every drive leaves Not ready to switch on by itself
 
     started_us = 0
     dropped_ticks = 0
@@ -147,9 +148,11 @@ class Rack:
         if can_id == self.nodes[0].sync_cob_id and not msg.is_remote_frame and len(data) <= 1:
             self._sync(data)
             return
-        # (no free-running here: after the process was starved, the frames queued behind this
-        # one may be the very SYNCs that prove the master alive; the idle loop and the
-        # virtual-time timer decide when SYNC is really missing)
+        # Before the first SYNC (or once it is lost) time still has to move for every frame;
+        # SYNC-locked, it does not: after this process was starved, the frames queued behind
+        # this one may be the very SYNCs that prove the master alive.
+        if self.last_sync_us is None or self.free_running:
+            self.poll()
         if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in (
                 n.sync_cob_id for n in self.nodes):
             for n in self.nodes:
