@@ -2,8 +2,9 @@
 
 The embedded robot (host master + simulated arm, virtual time, CSP at 100 Hz SYNC). The same
 two-via move of all six joints runs twice in this run: once with the torque offset
-J(t) a(t) + G(t) from the host's inertia segments (MuJoCo loading at the vias), once with none
-(the drives' PID alone). Error: |plant position - planned position at the same instant|, over
+from the host's inverse dynamics of the whole arm's planned motion (MuJoCo, as the CSP driver
+sends it), once with none (the drives' PID alone). Both start from rest (0.5 s after the brakes
+open). Error: |plant position - planned position at the same instant|, over
 the move, per joint, between the warning tracks (inside a track the drive deflects the set
 point on purpose); the figure is the ratio of the worst errors (without / with).
 
@@ -42,6 +43,8 @@ def run(feed_forward: bool) -> np.ndarray:
         move = rt.prepare_move(go_from_here(rt.positions(), OFFSETS, 600))
         for d in rt.drivers:
             d.feed_forward = feed_forward
+        rt.enable(0b111111)
+        robot.clock.sleep(0.5)  # from rest: the brakes' release transient has died out
         device = rt.start_move(move, 0b111111)
         period = robot.config.sync_period_us * 1e-6
         worst = np.zeros(6)

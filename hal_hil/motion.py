@@ -261,7 +261,10 @@ class MotionRuntime:
                 qdd.append(0.0)
             else:
                 any_due = True
-                p, v, a = plan_at(d.loc, t)
+                # the drive reaches this target at the end of the coming period, moving through
+                # the previous one meanwhile: the torque that period needs is the plan's
+                # half a period earlier
+                p, v, a = plan_at(d.loc, max(0.0, t - self.ff_lead_s))
                 q.append(p)
                 qd.append(v)
                 qdd.append(a)
@@ -296,6 +299,12 @@ class MotionRuntime:
         return Move(go, loc, inertia)
 
     enable_timeout_s = 2.0  # real time on a loaded machine may want more
+
+    @property
+    def ff_lead_s(self) -> float:
+        return self.master.cfg.sync_period_us * 1e-6 * self.ff_shift_periods
+
+    ff_shift_periods = 0.5
 
     def enable(self, mask: int, timeout_s: float | None = None) -> list[CspDriver]:
         timeout_s = self.enable_timeout_s if timeout_s is None else timeout_s
