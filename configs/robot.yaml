@@ -6,6 +6,8 @@ bus:
   channel: arm
   bitrate: 1000000
   sync_period_us: 10000
+  sync_spin_us: 300            # real time without SocketCAN's broadcast manager: spin this
+                               # long before each SYNC (= the period: lowest jitter, one core)
 master:
   node_id: 127                 # the host's own node id (its heartbeat COB-ID is 0x77F)
   heartbeat_ms: 100            # the master's heartbeat, watched by the drives

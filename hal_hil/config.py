@@ -44,6 +44,7 @@ class RobotConfig:
     channel: str
     bitrate: int
     sync_period_us: int
+    sync_spin_us: int  # real time without BCM: spin this long before each SYNC
     master_node_id: int
     master_heartbeat_ms: int
     node_heartbeat_ms: int
@@ -144,6 +145,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         channel=str(bus.get("channel", (str, int), "vcan0")),
         bitrate=bus.number("bitrate", 10_000, 1_000_000, 1_000_000, integer=True),
         sync_period_us=sync,
+        sync_spin_us=bus.number("sync_spin_us", 0, 1_000_000, 300, integer=True),
         master_node_id=master.number("node_id", 1, 127, 127, integer=True),
         master_heartbeat_ms=master.number("heartbeat_ms", 0, 65535, 100, integer=True),
         node_heartbeat_ms=master.number("node_heartbeat_ms", 0, 65535, 100, integer=True),

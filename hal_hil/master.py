@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import can
 import canopen
 
-from hal_hil.clock import Clock, HostTimeoutError
+from hal_hil.clock import Clock, HostTimeoutError, WallClock
 from hal_hil.config import JointConfig, RobotConfig
 from hal_hil.estimation import JointEstimator
 
@@ -328,7 +328,10 @@ class Master:
                 can.Message(arbitration_id=0x080, data=b"", is_extended_id=False), period)
             self._cancels.append(self._sync_task.stop)
             return
-        self._cancels.append(self.clock.call_every(period, self._sync))
+        clock = self.clock
+        if isinstance(clock, WallClock):  # its own timer, spinning as configured
+            clock = WallClock(spin_s=self.cfg.sync_spin_us * 1e-6)
+        self._cancels.append(clock.call_every(period, self._sync))
 
     def close(self) -> None:
         for cancel in self._cancels:
