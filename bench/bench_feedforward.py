@@ -19,21 +19,9 @@ import numpy as np
 
 from hal_hil.embedded import EmbeddedRobot
 from hal_hil.motion import MotionRuntime, go_from_here
+from hal_hil.trajectory import plan_at
 
 OFFSETS = [np.array([0.5, -0.5, 0.2, 1.2, -0.8, 1.5]), np.array([1.0, -0.9, 0.35, 2.0, -1.2, 2.5])]
-
-
-def planned(move, t: float) -> np.ndarray:
-    out = []
-    for table in move.location:
-        acc = 0.0
-        for k, seg in enumerate(table):
-            T = seg.duration_ms * 1e-3
-            if t < acc + T or k == len(table) - 1:
-                out.append(float(seg.position(min(1.0, max(0.0, (t - acc) / T)))))
-                break
-            acc += T
-    return np.array(out)
 
 
 def run(feed_forward: bool) -> np.ndarray:
@@ -61,7 +49,7 @@ def run(feed_forward: bool) -> np.ndarray:
             t = t_start + (robot.arm.wire.now_ns - ms) * 1e-9 - period  # 1 period of latency
             if t > move.duration_s + 0.2:
                 break
-            plan = planned(move, max(t, 0.0))
+            plan = np.array([plan_at(table, max(t, 0.0))[0] for table in move.location])
             # the servo's own error: the drive's set point against the joint, as measured in
             # the simulation (the host-side view adds the CSP pipeline's interpolation delay)
             err = np.abs([n.drive.following_error for n in robot.arm.nodes])

@@ -40,7 +40,7 @@ from firmware_model.object_store import (
     ABORT_STATE,
     ObjectStore,
 )
-from firmware_model.pdo import EMCY_PARAMETER, PdoEngine, is_restricted
+from firmware_model.pdo import PdoEngine, is_restricted
 from firmware_model.port import JointPort
 from firmware_model.segments import (
     TableError,
@@ -495,4 +495,4 @@ class ServoNode:
         d.torque_offset = v(0x60B2) / 1000.0 * rated
 
 
-__all__ = ["DEFAULT_EDS", "EMCY_PARAMETER", "ServoNode"]
+__all__ = ["DEFAULT_EDS", "ServoNode"]

@@ -22,6 +22,7 @@ import numpy as np
 
 from firmware_model import DEFAULT_EDS
 from firmware_model.cia402 import state_from_statusword
+from firmware_model.segments import LocationSegment
 from sim_bridge.embedded import EmbeddedArm
 
 
@@ -75,8 +76,8 @@ class CspStreamer:
 
 
 def quintic(q0: float, q1: float, s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
-    return q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    """The rest-to-rest quintic from q0 to q1 at normalised time s (held outside [0, 1])."""
+    return float(LocationSegment.rest_to_rest(q0, q1, 1).position(min(max(s, 0.0), 1.0)))
 
 
 def run(sync_ms: float, duration: float, candump: str | None) -> int:

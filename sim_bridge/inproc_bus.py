@@ -369,11 +369,14 @@ class CandumpWriter:
 
 
 def candump_line(msg: can.Message, channel: str = "vcan0") -> str:
-    """One ``candump -L`` line: ``(SSSSSSSSSS.UUUUUU) chan ID#DATA``, as can-utils writes it."""
-    us = round(msg.timestamp * 1e6)
-    ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
-    if msg.is_remote_frame:
-        body = f"R{msg.dlc if msg.dlc else ''}"
-    else:
-        body = bytes(msg.data).hex().upper()
-    return f"({us // 1_000_000:010d}.{us % 1_000_000:06d}) {channel} {ident}#{body}"
+    """One ``candump -L`` line for a received message."""
+    return candump_text(round(msg.timestamp * 1e6), msg.arbitration_id, bytes(msg.data),
+                        channel, msg.is_extended_id, msg.is_remote_frame, msg.dlc)
+
+
+def candump_text(t_us: int, can_id: int, data: bytes, channel: str = "vcan0",
+                 extended: bool = False, remote: bool = False, dlc: int = 0) -> str:
+    """``(SSSSSSSSSS.UUUUUU) chan ID#DATA``, exactly as can-utils' ``candump -L`` writes it."""
+    ident = f"{can_id:08X}" if extended else f"{can_id:03X}"
+    body = f"R{dlc if dlc else ''}" if remote else data.hex().upper()
+    return f"({t_us // 1_000_000:010d}.{t_us % 1_000_000:06d}) {channel} {ident}#{body}"

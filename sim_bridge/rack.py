@@ -173,15 +173,20 @@ class Rack:
             n.tick()
         self.plant.step(self.servo_us * 1e-6)
 
-    def _catch_up(self, now_us: int) -> None:
+    def _skip_ahead(self, now_us: int, keep_us: int) -> None:
+        """More than ``max_lag_us`` behind the clock (a stalled process): drop ticks until
+        only ``keep_us`` are left to run, instead of replaying the stall at full speed."""
         lag = now_us - self.time_us
-        if lag > self.max_lag_us:  # a stalled machine: do not replay it at full speed
-            skipped = (lag - self.max_lag_us) // self.servo_us
-            self.dropped_ticks += skipped
-            self.time_us += skipped * self.servo_us
-            if self.dropped_ticks == skipped:
-                logger.warning("rack fell %.0f ms behind the clock: skipping ahead",
-                               lag / 1000)
+        if lag <= self.max_lag_us:
+            return
+        skipped = (lag - keep_us) // self.servo_us
+        if not self.dropped_ticks:
+            logger.warning("rack fell %.0f ms behind the clock: skipping ahead", lag / 1000)
+        self.dropped_ticks += skipped
+        self.time_us += skipped * self.servo_us
+
+    def _catch_up(self, now_us: int) -> None:
+        self._skip_ahead(now_us, self.max_lag_us)
         while self.time_us + self.servo_us <= now_us:
             self._tick()
 
@@ -229,10 +234,8 @@ class Rack:
         if self.free_running or self.last_sync_us is None:
             self._catch_up(now)
             self.time_us = max(self.time_us, now - self.servo_us)
-        elif now - self.time_us > self.max_lag_us:  # this process was starved: skip ahead
-            skipped = (now - self.time_us) // self.servo_us
-            self.dropped_ticks += skipped
-            self.time_us += skipped * self.servo_us
+        else:  # SYNC-locked; if this process was starved, skip the whole stall
+            self._skip_ahead(now, 0)
         self.free_running = False
         self.last_sync_us = now
         self.syncs += 1

@@ -20,6 +20,7 @@ from pathlib import Path
 import canopen
 
 from firmware_model.node import DEFAULT_EDS, ServoNode
+from sim_bridge.inproc_bus import candump_text
 
 
 class _DirectNetwork(canopen.Network):
@@ -94,8 +95,7 @@ class VirtualLink:
 
     def candump_lines(self, channel: str = "vcan0") -> list[str]:
         """The recorded frames as ``candump -L`` lines (absolute-format timestamps)."""
-        return [f"({t // 1_000_000:010d}.{t % 1_000_000:06d}) {channel} {c:03X}#{d.hex().upper()}"
-                for t, c, d in self.frames]
+        return [candump_text(t, c, d, channel) for t, c, d in self.frames]
 
     def write_candump(self, path: str | Path, channel: str = "vcan0") -> None:
         Path(path).write_text("".join(line + "\n" for line in self.candump_lines(channel)))

@@ -14,7 +14,7 @@ from hal_hil.config import ConfigError, load_robot_config
 from hal_hil.embedded import CONFIGS, EmbeddedRobot
 from hal_hil.master import MasterError
 from hal_hil.motion import ERROR, STARTED, STOPPED, TERMINATED, MotionRuntime, go_from_here
-from hal_hil.trajectory import GoTable, TrajectoryError, Via
+from hal_hil.trajectory import GoTable, TrajectoryError, Via, plan_at
 
 OFFSETS = [np.array([0.3, 0.2, 0.1, 0.4, -0.3, 0.5]), np.array([0.6, 0.4, 0.25, 0.8, -0.6, 1.0])]
 
@@ -47,10 +47,7 @@ def track(robot: EmbeddedRobot, rt: MotionRuntime, device, move) -> np.ndarray:
         t = (robot.master.sync_count - device.start_sync - lag) * period
         if t < 0:
             continue
-        plan = np.array([float(seg.position(min(1.0, max(0.0, (t - sum(
-            s.duration_ms for s in table[:k]) * 1e-3) / (seg.duration_ms * 1e-3)))))
-            for table in move.location
-            for k, seg in [_segment_at(table, t)]])
+        plan = np.array([plan_at(table, t)[0] for table in move.location])
         meas = np.array([link.position for link in robot.master.joints.values()])
         # inside a warning track the drive deflects the set point on purpose (the seed's
         # swing-time formula): tracking is judged between the tracks
@@ -58,15 +55,6 @@ def track(robot: EmbeddedRobot, rt: MotionRuntime, device, move) -> np.ndarray:
         worst = np.maximum(worst, np.where(inside, np.abs(meas - plan), 0.0))
         assert robot.clock.now() < 10.0
     return worst
-
-
-def _segment_at(table, t):
-    acc = 0.0
-    for k, seg in enumerate(table):
-        if t < acc + seg.duration_ms * 1e-3 or k == len(table) - 1:
-            return k, seg
-        acc += seg.duration_ms * 1e-3
-    raise AssertionError
 
 
 @pytest.mark.parametrize("mode", ["csp", "segments"])
