@@ -37,7 +37,7 @@ def run(block: bool) -> dict:
             if block:
                 m.download_block(link, LOCATION_TABLE_INDEX, 0, data)
             else:
-                m._sdo_write(link, LOCATION_TABLE_INDEX, 0, data)
+                m.write(link, LOCATION_TABLE_INDEX, 0, data)
         elapsed = wire.now_ns - t0
         sdo = [(c, d) for c, d in frames if 0x581 <= c <= 0x67F]
         bits = sum(frame_bits(c, d) for c, d in sdo)

@@ -13,6 +13,10 @@ import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
+import can
+
+Listener = Callable[[can.Message], None]
+
 
 class HostTimeoutError(TimeoutError):
     """A wait ran out; the message says what was awaited."""
@@ -21,11 +25,17 @@ class HostTimeoutError(TimeoutError):
 class Clock(Protocol):
     def now(self) -> float: ...
 
-    def call_every(self, period_s: float, fn: Callable[[], None]) -> Callable[[], None]: ...
+    def call_every(self, period_s: float, fn: Callable[[], None],
+                   spin_s: float | None = None) -> Callable[[], None]: ...
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None: ...
 
     def sleep(self, seconds: float) -> None: ...
+
+    def listen(self, bus: can.BusABC, fn: Listener) -> Callable[[], None]: ...
+
+    def kernel_periodic(self, bus: can.BusABC, msg: can.Message,
+                        period_s: float) -> Callable[[], None] | None: ...
 
 
 class VirtualClock:
@@ -39,11 +49,22 @@ class VirtualClock:
     def now(self) -> float:
         return self.wire.now_ns * 1e-9
 
-    def call_every(self, period_s: float, fn: Callable[[], None]) -> Callable[[], None]:
+    def call_every(self, period_s: float, fn: Callable[[], None],
+                   spin_s: float | None = None) -> Callable[[], None]:
         return self.wire.call_every(round(period_s * 1e9), fn)
 
     def sleep(self, seconds: float) -> None:
         self.wire.run_until(self.wire.now_ns + round(seconds * 1e9))
+
+    def listen(self, bus: Any, fn: Listener) -> Callable[[], None]:
+        """Frames are handed over synchronously as the channel delivers them (one thread:
+        that is what makes a run deterministic)."""
+        bus.add_listener(fn)
+        return lambda: None
+
+    def kernel_periodic(self, bus: can.BusABC, msg: can.Message,
+                        period_s: float) -> Callable[[], None] | None:
+        return None  # the channel's timers are exact already
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = self.wire.now_ns + round(timeout_s * 1e9)
@@ -67,7 +88,25 @@ class WallClock:
     def sleep(self, seconds: float) -> None:
         time.sleep(seconds)
 
-    def call_every(self, period_s: float, fn: Callable[[], None]) -> Callable[[], None]:
+    def listen(self, bus: can.BusABC, fn: Listener) -> Callable[[], None]:
+        """Frames are received on python-can's notifier thread."""
+        notifier = can.Notifier(bus, [fn])
+        return notifier.stop
+
+    def kernel_periodic(self, bus: can.BusABC, msg: can.Message,
+                        period_s: float) -> Callable[[], None] | None:
+        """On SocketCAN the kernel's broadcast manager sends ``msg`` every period with no
+        user-space jitter (and the frames come back on the bus's own socket); elsewhere None:
+        a timer thread of this clock has to send it."""
+        if not getattr(bus, "channel_info", "").startswith("socketcan"):
+            return None
+        task = bus.send_periodic(msg, period_s)
+        return task.stop
+
+    def call_every(self, period_s: float, fn: Callable[[], None],
+                   spin_s: float | None = None) -> Callable[[], None]:
+        """``spin_s``: spin this long before each deadline (default: the clock's)."""
+        spin = self.spin_s if spin_s is None else spin_s
         stop = threading.Event()
 
         def run() -> None:
@@ -77,8 +116,8 @@ class WallClock:
                     left = nxt - time.perf_counter()
                     if left <= 0:
                         break
-                    if left > self.spin_s:
-                        time.sleep(left - self.spin_s)
+                    if left > spin:
+                        time.sleep(left - spin)
                 fn()
                 nxt += period_s
                 late = time.perf_counter() - nxt

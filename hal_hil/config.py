@@ -7,13 +7,16 @@ has the keys; units are the joints' SI units (rad or m).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from hal_hil.drives import FEED_FORWARD_KINDS, PDO_SLOTS, DriveProfile, ObjectRef, StartupWrite
+
 MODES = ("csp", "segments")
+TRACK_CHOICES = ("auto", "drive", "host")
 
 
 class ConfigError(ValueError):
@@ -31,6 +34,8 @@ class JointConfig:
     limits: tuple[float, float]  # L1, L2
     warning_margin: float
     mode: str  # "csp" or "segments"
+    prismatic: bool = False
+    drive: DriveProfile = field(default_factory=DriveProfile)
 
     @property
     def tracks(self) -> tuple[float, float]:
@@ -90,6 +95,67 @@ class _Reader:
         return _Reader(self.path, self.get(k, dict, default), self.key(k))
 
 
+def _object(r: _Reader, key: str, text: Any) -> ObjectRef:
+    try:
+        if isinstance(text, bool) or not isinstance(text, (str, int)):
+            raise ValueError
+        ref = ObjectRef.parse(text)
+        if not (0 <= ref.index <= 0xFFFF and 0 <= ref.sub <= 0xFF):
+            raise ValueError
+        return ref
+    except ValueError:
+        raise ConfigError(r.path, key, f"must be an object like 0x607A or 0x607A:00, "
+                          f"got {text!r}") from None
+
+
+def _drive_profile(r: _Reader, cpu: float, prismatic: bool) -> DriveProfile:
+    """The joint's ``drive:`` mapping (docs/connecting-a-drive.md lists every key)."""
+    known = {"feed_forward", "pdo", "startup_sdo", "position_window", "position_window_ms",
+             "brake_release_ms", "brake_engage_ms", "brake_open_bit", "warning_tracks"}
+    for k in r.data:
+        if k not in known:
+            raise ConfigError(r.path, r.key(str(k)),
+                              f"unknown key (one of {', '.join(sorted(known))})")
+    ff = r.get("feed_forward", str, "auto")
+    if ff not in FEED_FORWARD_KINDS:
+        raise ConfigError(r.path, r.key("feed_forward"),
+                          f"must be one of {', '.join(FEED_FORWARD_KINDS)}, got {ff!r}")
+    tracks = r.get("warning_tracks", str, "auto")
+    if tracks not in TRACK_CHOICES:
+        raise ConfigError(r.path, r.key("warning_tracks"),
+                          f"must be one of {', '.join(TRACK_CHOICES)}, got {tracks!r}")
+    pdo: dict[str, tuple[ObjectRef, ...]] = {}
+    pr = r.sub("pdo", {})
+    for name in pr.data:
+        if name not in PDO_SLOTS:
+            raise ConfigError(r.path, pr.key(str(name)),
+                              f"must be one of {', '.join(PDO_SLOTS)}")
+        lst = pr.get(name, list)
+        pdo[name] = tuple(_object(r, f"{pr.key(name)}[{i}]", e) for i, e in enumerate(lst))
+    writes = []
+    for i, w in enumerate(r.get("startup_sdo", list, [])):
+        wr = _Reader(r.path, w, f"{r.key('startup_sdo')}[{i}]")
+        ref = _object(wr, wr.key("index"), wr.get("index", (str, int)))
+        sub = wr.number("sub", 0, 255, ref.sub, integer=True)
+        writes.append(StartupWrite(ObjectRef(ref.index, sub), wr.get("value", (int, float))))
+    # default window: 0.001 rad or 0.2 mm, and never below 16 encoder counts
+    window = r.number("position_window", 0.0, 1e9, None)
+    if window is None:
+        window = max(16.0 / cpu, 2e-4 if prismatic else 1e-3)
+    if not window > 0:
+        raise ConfigError(r.path, r.key("position_window"), "must be positive")
+    bit = r.number("brake_open_bit", 0, 15, None, integer=True)
+    if bit is not None and bit in (0, 1, 2, 3, 5, 6, 10, 12):
+        raise ConfigError(r.path, r.key("brake_open_bit"),
+                          f"bit {bit} is a CiA 402 state or mode bit; use 8, 14 or 15")
+    return DriveProfile(
+        feed_forward=ff, pdo=pdo, startup_sdo=tuple(writes), position_window=float(window),
+        position_window_ms=r.number("position_window_ms", 0, 65535, 10, integer=True),
+        brake_release_ms=r.number("brake_release_ms", 0, 65535, 100, integer=True),
+        brake_engage_ms=r.number("brake_engage_ms", 0, 65535, 100, integer=True),
+        brake_open_bit=bit, warning_tracks=tracks)
+
+
 def load_robot_config(path: str | Path) -> RobotConfig:
     path = Path(path)
     try:
@@ -138,8 +204,11 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         mode = r.get("mode", str, "csp")
         if mode not in MODES:
             raise ConfigError(path, r.key("mode"), f"must be one of {', '.join(MODES)}")
+        prismatic = r.get("lead", (int, float), None) is not None
+        drive = _drive_profile(r.sub("drive", {}), float(cpu), prismatic)
         joints.append(JointConfig(r.get("name", str), node_id, eds, float(cpu),
-                                  (float(lim[0]), float(lim[1])), float(margin), mode))
+                                  (float(lim[0]), float(lim[1])), float(margin), mode,
+                                  prismatic, drive))
     return RobotConfig(
         path=path, interface=bus.get("interface", str, "socketcan"),
         channel=str(bus.get("channel", (str, int), "vcan0")),

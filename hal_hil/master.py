@@ -4,71 +4,52 @@ What a careful integrator does, with canopen's SDO client and raw PDO frames:
 
 * **boot**: reset every node (NMT 0x81) and wait for each boot-up; check each identity
   (0x1018 vendor and product) against its EDS;
-* **configure** by SDO: the PDO layout the host decodes (remapped by the CiA 301 procedure, so
-  any CiA 402 drive works: RPDO1 controlword + mode, RPDO2 target position + torque offset
-  latched at SYNC, TPDO1 statusword + position + mode at every SYNC, TPDO3 segment progress in
-  segment mode), the drive's heartbeat (0x1017), its watch on the master's (0x1016), the SYNC
-  period (0x1006); then NMT start;
-* **run**: produce SYNC (a timer of the bus's virtual clock; in real time the kernel's
-  broadcast manager on SocketCAN, else a deadline-paced thread), produce the master's heartbeat,
-  consume the drives' heartbeats (a silent drive is *lost*), turn EMCY into a joint error with
-  its code, and notice a drive that boots again mid-run (handled by :meth:`service`, outside the
-  frame callback, so the master never blocks inside the bus).
+* **configure** by SDO: the PDO layout built from what the drive's EDS offers and the joint's
+  drive profile (``drives.pdo_layout``, remapped by the CiA 301 procedure), the drive's
+  heartbeat (0x1017), its watch on the master's (0x1016), the SYNC period (0x1006) and the
+  interpolation period (0x60C2), both from the one SYNC period of the config, warning tracks
+  where the drive has them, then the profile's start-up writes; then NMT start;
+* **run**: produce SYNC, produce the master's heartbeat, consume the drives' heartbeats (a silent
+  drive is *lost*), turn EMCY into a joint error with its code, and notice a drive that boots
+  again mid-run (re-configured by :meth:`service`, outside the frame callback);
+* **stop** (:meth:`stop_drives`, also on leaving the ``with`` block): every drive the host
+  commanded is quick-stopped, then disabled, and seen in a state with its power stage off.
 
-It imports nothing of the simulation: the same code drives real drives on a real adapter.
+Every frame the host sends goes out through this class. It imports nothing of the simulation.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import struct
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from typing import Any
 
 import can
 import canopen
 
-from hal_hil.clock import Clock, HostTimeoutError, WallClock
-from hal_hil.config import JointConfig, RobotConfig
-from hal_hil.estimation import JointEstimator
+from hal_hil import cia402
+from hal_hil.clock import Clock, HostTimeoutError
+from hal_hil.config import RobotConfig
+from hal_hil.drives import (
+    DriveProfileError,
+    Pdo,
+    capabilities,
+    interpolation_period,
+    pdo_layout,
+)
+from hal_hil.joint_link import JointLink
 
 logger = logging.getLogger(__name__)
 
 PDO_INVALID = 0x80000000
-DRIVE_MODES = {0: "none", 1: "profile position", 8: "cyclic synchronous position",
-               -1: "segment tables"}
+NMT_START, NMT_RESET_NODE = 0x01, 0x81
+MODES = {"csp": cia402.Mode.CSP, "segments": cia402.Mode.SEGMENT_TABLES}
 
 
 class MasterError(RuntimeError):
     """A drive that does not boot, answers the wrong identity, or refuses its configuration."""
-
-
-@dataclass
-class JointLink:
-    """The master's view of one drive: what its PDOs, heartbeats and EMCYs last said."""
-
-    cfg: JointConfig
-    node: canopen.RemoteNode
-    estimator: JointEstimator
-    rated_torque: float = 1.0  # N m (0x6076), to scale the torque offset
-    statusword: int = 0
-    position_counts: int = 0
-    mode_display: int = 0
-    joint_status: int = 0  # segment mode: 0x2310
-    segment: int = 0
-    then_tag: int = 0
-    nmt_state: int | None = None
-    last_heartbeat: float | None = None
-    error_code: int = 0
-    error_register: int = 0
-    lost: bool = False
-    rebooted: bool = False
-    tpdo_count: int = 0
-    emcy_log: list[int] = field(default_factory=list)
-
-    @property
-    def position(self) -> float:
-        return self.position_counts / self.cfg.counts_per_unit
 
 
 class Master:
@@ -77,36 +58,63 @@ class Master:
         self.bus = bus
         self.clock = clock
         self.net = canopen.Network(bus)
-        self._notifier: can.Notifier | None = None
-        if hasattr(bus, "add_listener"):  # a bus that delivers synchronously (virtual time)
-            bus.add_listener(self._notify)
-        else:
-            self._notifier = can.Notifier(bus, [canopen.network.MessageListener(self.net)])
+        listener = canopen.network.MessageListener(self.net)
+        self._unlisten = clock.listen(bus, lambda msg: None if msg.is_error_frame
+                                      else listener.on_message_received(msg))
         self.joints: dict[int, JointLink] = {}
+        self.notes: list[str] = []  # said once: what the host falls back to, per joint
         for jc in cfg.joints:
             node = self.net.add_node(canopen.RemoteNode(jc.node_id, str(jc.eds)))
-            est = JointEstimator(jc.name, cfg.sync_period_us * 1e-6, jc.counts_per_unit)
-            link = JointLink(jc, node, est)
+            caps = capabilities(node.object_dictionary)
+            try:
+                layout = pdo_layout(caps, jc.drive, jc.node_id, jc.name, MODES[jc.mode])
+            except DriveProfileError as exc:
+                raise MasterError(str(exc)) from None
+            link = JointLink(jc, node, caps, layout, cfg.sync_period_us * 1e-6)
             self.joints[jc.node_id] = link
             self.net.subscribe(0x700 + jc.node_id, self._on_heartbeat)
             self.net.subscribe(0x080 + jc.node_id, self._on_emcy)
-            self.net.subscribe(0x180 + jc.node_id, self._on_tpdo1)
-            self.net.subscribe(0x380 + jc.node_id, self._on_tpdo3)
+            for pdo in layout.tpdos.values():
+                self.net.subscribe(pdo.cob_id, self._on_tpdo)
+            self._note_fallbacks(link)
+        self._tpdo: dict[int, tuple[JointLink, Pdo]] = {
+            p.cob_id: (link, p)
+            for link in self.joints.values() for p in link.layout.tpdos.values()}
         self.on_emcy: Callable[[JointLink, int], None] | None = None
         self.on_lost: Callable[[JointLink], None] | None = None
         # called after SYNC k went out, to send what the drives latch at SYNC k + 1
         self.on_sync: list[Callable[[int], None]] = []
         self.sync_count = 0
         self._cancels: list[Callable[[], None]] = []
-        self._sync_task: can.CyclicSendTaskABC | None = None
+        self._kernel_sync = False
         self._booted: set[int] = set()
         self.running = False
+        self.closed = False
+        self.was_enabled = False  # a controlword that may enable a drive has gone out
+
+    def _note_fallbacks(self, link: JointLink) -> None:
+        jc = link.cfg
+        if link.layout.feed_forward == "off" and jc.drive.feed_forward != "off":
+            self._note(f"joint {jc.name}: the drive maps no torque offset (0x60B2) or velocity "
+                       "offset (0x60B1): feed-forward off")
+        elif link.layout.feed_forward == "velocity":
+            self._note(f"joint {jc.name}: no torque offset (0x60B2): velocity offset 0x60B1 "
+                       "used as feed-forward")
+        if not link.drive_tracks:
+            self._note(f"joint {jc.name}: the drive has no warning tracks: the host applies "
+                       "the swing-time formula to its CSP targets")
+
+    def _note(self, text: str) -> None:
+        self.notes.append(text)
+        logger.info("%s", text)
+
+    def __enter__(self) -> Master:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     # ---- frames in --------------------------------------------------------------------------
-    def _notify(self, msg: can.Message) -> None:
-        if not msg.is_error_frame:
-            self.net.notify(msg.arbitration_id, msg.data, msg.timestamp)
-
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if len(data) != 1:
             return
@@ -120,7 +128,7 @@ class Master:
                 logger.warning("node %d (%s) booted again mid-run", link.cfg.node_id,
                                link.cfg.name)
                 self._mark_lost(link)
-        elif link.lost and not link.rebooted:
+        elif link.lost and not link.rebooted and link.failed is None:
             link.lost = False  # heard again
 
     def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
@@ -133,22 +141,11 @@ class Master:
         if code and self.on_emcy is not None:
             self.on_emcy(link, code)
 
-    def _on_tpdo1(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        if len(data) < 7:
-            return
-        link = self.joints[can_id - 0x180]
-        link.statusword, link.position_counts, link.mode_display = struct.unpack_from(
-            "<HiB", data)
-        link.tpdo_count += 1
-        jcb = link.estimator.update(link.position)
-        jcb.drive = DRIVE_MODES.get(link.mode_display, f"mode {link.mode_display}")
-
-    def _on_tpdo3(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        if len(data) < 7:
-            return
-        link = self.joints[can_id - 0x380]
-        link.joint_status, link.segment, link.then_tag = struct.unpack_from("<BHH", data)
-        link.estimator.jcb.traj = link.segment
+    def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        link, pdo = self._tpdo[can_id]
+        values = pdo.decode(bytes(data))
+        if values is not None:
+            link.received(pdo, values)
 
     def _mark_lost(self, link: JointLink) -> None:
         if not link.lost:
@@ -172,18 +169,28 @@ class Master:
     def send(self, can_id: int, data: bytes) -> None:
         self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
 
-    def controlword(self, node_id: int, cw: int, mode: int) -> None:
-        """RPDO1: controlword and mode of operation (event-driven: applied at once)."""
-        self.send(0x200 + node_id, struct.pack("<Hb", cw, mode))
+    def nmt(self, command: int, node_id: int = 0) -> None:
+        self.send(0x000, bytes([command, node_id]))
 
-    def target(self, node_id: int, position: float, torque_offset: float = 0.0) -> None:
-        """RPDO2: target position and torque offset (latched by the drive, applied at SYNC)."""
+    def controlword(self, node_id: int, cw: int, mode: int | None = None) -> None:
+        """RPDO1: controlword (and mode of operation where mapped); event-driven."""
         link = self.joints[node_id]
-        counts = round(position * link.cfg.counts_per_unit)
-        permille = round(torque_offset / link.rated_torque * 1000.0)
-        permille = max(-32768, min(32767, permille))
-        link.estimator.jcb.torque = permille * link.rated_torque / 1000.0  # commanded
-        self.send(0x300 + node_id, struct.pack("<ih", counts, permille))
+        if cw != cia402.DISABLE_VOLTAGE:
+            link.commanded = self.was_enabled = True
+        if mode is None:
+            mode = MODES[link.cfg.mode]
+        self.send(link.layout.rpdos["rpdo1"].cob_id, link.encode_rpdo1(cw, mode))
+
+    def target(self, node_id: int, position: float, feed_forward: float = 0.0) -> None:
+        """RPDO2: target position, with the torque (N m or N) or velocity offset the drive
+        maps (latched by the drive, applied at SYNC)."""
+        link = self.joints[node_id]
+        self.send(link.layout.rpdos["rpdo2"].cob_id, link.encode_target(position, feed_forward))
+
+    def arm_segments(self, node_id: int) -> None:
+        """RPDO3: segment control bit 0, the drive starts its tables at the next SYNC."""
+        link = self.joints[node_id]
+        self.send(link.layout.rpdos["rpdo3"].cob_id, struct.pack("<H", 1))
 
     def _sync(self) -> None:
         self.send(0x080, b"")
@@ -196,34 +203,10 @@ class Master:
 
     def _on_own_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         """SYNC produced by the kernel's broadcast manager, seen on our socket."""
-        if self._sync_task is not None:
+        if self._kernel_sync:
             self._after_sync()
 
-    # ---- boot and configuration ---------------------------------------------------------------
-    def boot(self, timeout_s: float = 5.0) -> None:
-        """Reset all nodes, wait for every boot-up, check identities, configure, start."""
-        self._booted.clear()
-        self.send(0x000, bytes([0x81, 0]))
-        ids = set(self.joints)
-        try:
-            self.clock.wait_until(lambda: ids <= self._booted, timeout_s, "boot-up")
-        except HostTimeoutError:
-            missing = sorted(ids - self._booted)
-            raise MasterError(f"no boot-up from node(s) {missing} within {timeout_s:g} s") \
-                from None
-        for link in self.joints.values():
-            self.configure(link)
-        self.send(0x000, bytes([0x01, 0]))
-        self.running = True
-        if self.cfg.master_heartbeat_ms:
-            beat = bytes([0x05])
-            hb_id = 0x700 + self.cfg.master_node_id
-            self._cancels.append(self.clock.call_every(
-                self.cfg.master_heartbeat_ms * 1e-3, lambda: self.send(hb_id, beat)))
-        if self.cfg.node_timeout_ms:
-            self._cancels.append(self.clock.call_every(
-                self.cfg.node_timeout_ms * 1e-3 / 4, self._watch_heartbeats))
-
+    # ---- SDO ----------------------------------------------------------------------------------
     @staticmethod
     def _od_var(link: JointLink, index: int, sub: int) -> canopen.objectdictionary.ODVariable:
         obj = link.node.object_dictionary[index]
@@ -231,16 +214,37 @@ class Master:
             return obj
         return obj[sub]
 
-    def _sdo_write(self, link: JointLink, index: int, sub: int, value: int | float) -> None:
+    def _who(self, link: JointLink) -> str:
+        return f"node {link.cfg.node_id} ({link.cfg.name})"
+
+    def write(self, link: JointLink, index: int, sub: int, value: Any) -> None:
+        """One SDO download; a refusal is a :class:`MasterError` naming node, object, code."""
         try:
             data = self._od_var(link, index, sub).encode_raw(value)
             link.node.sdo.download(index, sub, data)
         except canopen.SdoAbortedError as exc:
-            raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}) refused "
-                              f"0x{index:04X}:{sub:02X} = {value!r}: {exc}") from None
+            raise MasterError(f"{self._who(link)} refused 0x{index:04X}:{sub:02X} = "
+                              f"{value!r}: abort 0x{exc.code:08X} ({_abort_text(exc)})") \
+                from None
         except canopen.SdoCommunicationError as exc:
-            raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}) did not answer "
-                              f"0x{index:04X}:{sub:02X}: {exc}") from None
+            raise MasterError(f"{self._who(link)} did not answer 0x{index:04X}:{sub:02X}: "
+                              f"{exc}") from None
+        except (KeyError, TypeError, ValueError, struct.error) as exc:
+            raise MasterError(f"{self._who(link)}: cannot write 0x{index:04X}:{sub:02X} = "
+                              f"{value!r}: {exc}") from None
+
+    def read(self, link: JointLink, index: int, sub: int = 0) -> Any:
+        try:
+            return self._od_var(link, index, sub).decode_raw(link.node.sdo.upload(index, sub))
+        except canopen.SdoAbortedError as exc:
+            raise MasterError(f"{self._who(link)}: reading 0x{index:04X}:{sub:02X} refused: "
+                              f"abort 0x{exc.code:08X} ({_abort_text(exc)})") from None
+        except canopen.SdoCommunicationError as exc:
+            raise MasterError(f"{self._who(link)}: reading 0x{index:04X}:{sub:02X} failed: "
+                              f"{exc}") from None
+        except KeyError:
+            raise MasterError(f"{self._who(link)}: 0x{index:04X}:{sub:02X} is not in its EDS") \
+                from None
 
     def download_block(self, link: JointLink, index: int, sub: int, data: bytes) -> None:
         """A large object by SDO block download (about one frame per 7 bytes, one answer per
@@ -251,92 +255,180 @@ class Master:
                 stream.write(data)
         except canopen.SdoAbortedError as exc:
             if exc.code == 0x05040001:  # block transfer not supported: segmented
-                self._sdo_write(link, index, sub, data)
+                self.write(link, index, sub, data)
                 return
-            raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}) refused "
-                              f"0x{index:04X}:{sub:02X} ({len(data)} bytes): {exc}") from None
+            raise MasterError(f"{self._who(link)} refused 0x{index:04X}:{sub:02X} "
+                              f"({len(data)} bytes): abort 0x{exc.code:08X} "
+                              f"({_abort_text(exc)})") from None
         except canopen.SdoCommunicationError as exc:
-            raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}) did not answer "
-                              f"0x{index:04X}:{sub:02X}: {exc}") from None
+            raise MasterError(f"{self._who(link)} did not answer 0x{index:04X}:{sub:02X}: "
+                              f"{exc}") from None
 
-    def _sdo_read(self, link: JointLink, index: int, sub: int = 0) -> int | float:
+    # ---- boot and configuration ---------------------------------------------------------------
+    def boot(self, timeout_s: float = 5.0) -> None:
+        """Reset all nodes, wait for every boot-up, check identities, configure, start."""
+        self._booted.clear()
+        self.nmt(NMT_RESET_NODE)
+        ids = set(self.joints)
         try:
-            return self._od_var(link, index, sub).decode_raw(link.node.sdo.upload(index, sub))
-        except (canopen.SdoAbortedError, canopen.SdoCommunicationError) as exc:
-            raise MasterError(f"node {link.cfg.node_id} ({link.cfg.name}): reading "
-                              f"0x{index:04X}:{sub:02X} failed: {exc}") from None
+            self.clock.wait_until(lambda: ids <= self._booted, timeout_s, "boot-up")
+        except HostTimeoutError:
+            missing = sorted(ids - self._booted)
+            raise MasterError(f"no boot-up from node(s) {missing} within {timeout_s:g} s") \
+                from None
+        for link in self.joints.values():
+            self.configure(link)
+        self.nmt(NMT_START)
+        self.running = True
+        if self.cfg.master_heartbeat_ms:
+            beat = bytes([0x05])
+            hb_id = 0x700 + self.cfg.master_node_id
+            self._cancels.append(self.clock.call_every(
+                self.cfg.master_heartbeat_ms * 1e-3, lambda: self.send(hb_id, beat)))
+        if self.cfg.node_timeout_ms:
+            self._cancels.append(self.clock.call_every(
+                self.cfg.node_timeout_ms * 1e-3 / 4, self._watch_heartbeats))
 
-    def _map_pdo(self, link: JointLink, comm: int, mapping: int, cob: int, ttype: int,
-                 entries: list[int]) -> None:
+    def _map_pdo(self, link: JointLink, pdo: Pdo) -> None:
         """CiA 301 remapping: invalidate, clear, write entries, set count, validate."""
-        w = self._sdo_write
-        w(link, comm, 1, PDO_INVALID | cob)
-        w(link, comm, 2, ttype)
-        w(link, mapping, 0, 0)
-        for i, e in enumerate(entries, 1):
-            w(link, mapping, i, e)
-        w(link, mapping, 0, len(entries))
-        w(link, comm, 1, cob)
+        w = self.write
+        w(link, pdo.comm, 1, PDO_INVALID | pdo.cob_id)
+        w(link, pdo.comm, 2, pdo.transmission)
+        w(link, pdo.mapping, 0, 0)
+        words = pdo.mapping_words(link.caps)
+        for i, e in enumerate(words, 1):
+            w(link, pdo.mapping, i, e)
+        w(link, pdo.mapping, 0, len(words))
+        w(link, pdo.comm, 1, pdo.cob_id)
 
     def configure(self, link: JointLink) -> None:
-        jc, nid = link.cfg, link.cfg.node_id
+        jc = link.cfg
         od = link.node.object_dictionary
         for sub, what in ((1, "vendor"), (2, "product code")):
             expected = od[0x1018][sub].default
-            got = self._sdo_read(link, 0x1018, sub)
+            got = self.read(link, 0x1018, sub)
             if expected is not None and got != expected:
-                raise MasterError(f"node {nid} ({jc.name}): identity {what} 0x{got:08X}, "
+                raise MasterError(f"{self._who(link)}: identity {what} 0x{got:08X}, "
                                   f"EDS {jc.eds.name} says 0x{expected:08X}")
-        self._map_pdo(link, 0x1400, 0x1600, 0x200 + nid, 255, [0x60400010, 0x60600008])
-        self._map_pdo(link, 0x1401, 0x1601, 0x300 + nid, 1, [0x607A0020, 0x60B20010])
-        self._map_pdo(link, 0x1800, 0x1A00, 0x180 + nid, 1,
-                      [0x60410010, 0x60640020, 0x60610008])
-        if jc.mode == "segments":  # progress out, segment control in (arming by PDO)
-            self._map_pdo(link, 0x1802, 0x1A02, 0x380 + nid, 1,
-                          [0x23100008, 0x23110010, 0x23120010, 0x603F0010])
-            self._map_pdo(link, 0x1402, 0x1602, 0x400 + nid, 255, [0x23000010])
-        self._sdo_write(link, 0x1017, 0, self.cfg.node_heartbeat_ms)
+        for pdo in link.layout.all():
+            self._map_pdo(link, pdo)
+        self.write(link, 0x1017, 0, self.cfg.node_heartbeat_ms)
         if self.cfg.drive_timeout_ms:
-            self._sdo_write(link, 0x1016, 1,
-                            (self.cfg.master_node_id << 16) | self.cfg.drive_timeout_ms)
-        self._sdo_write(link, 0x1006, 0, self.cfg.sync_period_us)
-        link.rated_torque = self._sdo_read(link, 0x6076) / 1000.0
-        link.lost = link.rebooted = False
-        link.error_code = 0
+            self.write(link, 0x1016, 1,
+                       (self.cfg.master_node_id << 16) | self.cfg.drive_timeout_ms)
+        self.write(link, 0x1006, 0, self.cfg.sync_period_us)
+        if link.caps.has(0x60C2, 1) and link.caps.has(0x60C2, 2):
+            value, exponent = interpolation_period(self.cfg.sync_period_us)
+            self.write(link, 0x60C2, 1, value)
+            self.write(link, 0x60C2, 2, exponent)
+        if link.drive_tracks:
+            l1, l2 = jc.limits
+            w1, w2 = jc.tracks
+            # widen first, so that every intermediate write keeps L1 < W1 < W2 < L2
+            for sub, v in ((1, -1e9), (4, 1e9), (2, w1), (3, w2), (1, l1), (4, l2)):
+                self.write(link, 0x2500, sub, v)
+        for wr in jc.drive.startup_sdo:
+            self.write(link, wr.ref.index, wr.ref.sub, wr.value)
+        link.rated_torque = self.read(link, 0x6076) / 1000.0 if link.caps.has(0x6076) else 1.0
+        link.reset_run_state()
 
     def service(self) -> list[JointLink]:
         """Re-configure drives that booted again (call from the program, not a callback).
-        Returns the drives handled; they come back in pre-operational, then started."""
+        Returns the drives handled; they come back in pre-operational, then started. A drive
+        that refuses its configuration stays lost, with the reason in ``failed``."""
         done = []
         for link in self.joints.values():
-            if link.rebooted:
-                self.configure(link)
-                self.send(0x000, bytes([0x01, link.cfg.node_id]))
+            if link.rebooted and link.failed is None:
+                try:
+                    self.configure(link)
+                except MasterError as exc:
+                    link.failed = str(exc)
+                    logger.error("%s", exc)
+                    continue
+                self.nmt(NMT_START, link.cfg.node_id)
                 done.append(link)
         return done
 
     # ---- SYNC ---------------------------------------------------------------------------------
     def start_sync(self) -> None:
-        """Produce SYNC. On SocketCAN the kernel's broadcast manager sends it (no user-space
-        jitter) and the master follows each one it sees; elsewhere the clock's timer sends it
-        (virtual time: exact; real time: a deadline-paced thread)."""
+        """Produce SYNC: by the kernel's broadcast manager where the clock has one (the
+        master follows each SYNC it sees on its socket), else by the clock's timer (virtual
+        time: exact; real time: a deadline-paced thread, spinning as configured)."""
         period = self.cfg.sync_period_us * 1e-6
-        if getattr(self.bus, "channel_info", "").startswith("socketcan") and \
-                not hasattr(self.bus, "add_listener"):
-            self.net.subscribe(0x080, self._on_own_sync)
-            self._sync_task = self.bus.send_periodic(
-                can.Message(arbitration_id=0x080, data=b"", is_extended_id=False), period)
-            self._cancels.append(self._sync_task.stop)
+        self.net.subscribe(0x080, self._on_own_sync)
+        stop = self.clock.kernel_periodic(
+            self.bus, can.Message(arbitration_id=0x080, data=b"", is_extended_id=False), period)
+        if stop is not None:
+            self._kernel_sync = True
+            self._cancels.append(stop)
             return
+        self._cancels.append(self.clock.call_every(period, self._sync,
+                                                   spin_s=self.cfg.sync_spin_us * 1e-6))
+
+    # ---- stopping -----------------------------------------------------------------------------
+    def stop_drives(self, timeout_s: float = 1.0) -> list[str]:
+        """Bring every drive the host commanded to a stop with its power stage off: quick stop,
+        wait for standstill (or the drive leaving its powered states), disable voltage, and
+        wait to see a state with the power off (the drive applies its brake before it leaves
+        Operation enabled or Quick stop active). Returns what could not be confirmed, one line
+        per drive; never raises for a drive that does not answer."""
+        links = [lk for lk in self.joints.values() if lk.commanded]
+        if not links or self.closed:
+            return []
         clock = self.clock
-        if isinstance(clock, WallClock):  # its own timer, spinning as configured
-            clock = WallClock(spin_s=self.cfg.sync_spin_us * 1e-6)
-        self._cancels.append(clock.call_every(period, self._sync))
+
+        def send_all(cw: int) -> None:
+            for lk in links:
+                if lk.failed is None or lk.powered:
+                    try:
+                        self.controlword(lk.cfg.node_id, cw)
+                    except can.CanError as exc:
+                        logger.error("%s: cannot send controlword: %s", self._who(lk), exc)
+
+        def quiet(lk: JointLink) -> bool:
+            return not lk.powered or lk.at_standstill() or lk.silent(clock.now())
+
+        send_all(cia402.QUICK_STOP)
+        # then disable voltage whatever came of it: the drive ramps down per 0x605C itself
+        with contextlib.suppress(HostTimeoutError):
+            clock.wait_until(lambda: all(quiet(lk) for lk in links), timeout_s / 2,
+                             "standstill after quick stop")
+        send_all(cia402.DISABLE_VOLTAGE)
+        for lk in links:
+            lk.commanded = False
+
+        def off(lk: JointLink) -> bool:
+            return lk.power_off_seen() or lk.silent(clock.now())
+
+        with contextlib.suppress(HostTimeoutError):
+            clock.wait_until(lambda: all(off(lk) for lk in links), timeout_s,
+                             "every drive's power stage off")
+        problems = []
+        for lk in links:
+            if lk.silent(clock.now()) and not lk.power_off_seen():
+                problems.append(f"{self._who(lk)} not answering (last seen "
+                                f"{cia402.describe(lk.statusword)})")
+            elif not lk.power_off_seen():
+                problems.append(f"{self._who(lk)} still {cia402.describe(lk.statusword)}")
+        for p in problems:
+            logger.error("%s", p)
+        return problems
 
     def close(self) -> None:
-        for cancel in self._cancels:
-            cancel()
-        self._cancels.clear()
-        self.running = False
-        if self._notifier is not None:
-            self._notifier.stop()
+        """Stop every drive the host commanded, then SYNC, then the heartbeat (last)."""
+        if self.closed:
+            return
+        try:
+            self.stop_drives()
+        finally:
+            for cancel in reversed(self._cancels):  # SYNC first, the heartbeat last
+                cancel()
+            self._cancels.clear()
+            self.running = False
+            self.closed = True
+            self._unlisten()
+
+
+def _abort_text(exc: canopen.SdoAbortedError) -> str:
+    text = str(exc)
+    return text.split(", ", 1)[1] if text.startswith("Code ") and ", " in text else text

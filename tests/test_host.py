@@ -87,9 +87,11 @@ def test_csp_uses_only_standard_cia402_objects():
         device = rt.start_move(rt.prepare_move(go), 0b111111)
         rt.wait(device, 5.0)
         rt.terminate(device)
+    # the one manufacturer object is the warning tracks, which this drive's EDS has (the host
+    # writes robot.yaml's W1/W2/L1/L2 there instead of deflecting the targets itself)
     manufacturer = sorted(i for i in sdo_indices if 0x2000 <= i <= 0x5FFF)
-    assert not manufacturer, [hex(i) for i in manufacturer]
-    assert {0x1018, 0x1400, 0x1600, 0x1800, 0x1A00, 0x1017, 0x1016, 0x1006, 0x6076} \
+    assert manufacturer == [0x2500], [hex(i) for i in manufacturer]
+    assert {0x1018, 0x1400, 0x1600, 0x1800, 0x1A00, 0x1017, 0x1016, 0x1006, 0x60C2, 0x6076} \
         <= sdo_indices
 
 
@@ -113,7 +115,7 @@ def test_an_emcy_turns_into_a_joint_error_with_its_code():
         rt, go = start(robot)
         device = rt.start_move(rt.prepare_move(go), 0b111111)
         robot.clock.sleep(0.3)
-        robot.master._sdo_write(robot.master.joints[2], 0x2700, 0, 0x4310)  # simulated fault
+        robot.master.write(robot.master.joints[2], 0x2700, 0, 0x4310)  # simulated fault
         rt.wait(device, 3.0)
         assert device.status()["j2_shoulder"] & ERROR
         assert device.errors == {"j2_shoulder": 0x4310}
@@ -129,7 +131,8 @@ def test_a_drive_that_reboots_mid_run_is_handled():
         m.send(0x000, bytes([0x81, 4]))  # node 4 resets (a power glitch, say)
         rt.wait(device, 3.0)
         assert device.status()["j4_wrist_roll"] & ERROR
-        assert [link.cfg.node_id for link in m.service()] == [4]  # re-configured, started
+        assert m.service() == []  # wait re-configured and started it already
+        assert not device.failures
         robot.clock.sleep(0.3)
         link = m.joints[4]
         assert not link.lost and link.nmt_state == 0x05 and link.tpdo_count > 0

@@ -1,0 +1,226 @@
+"""The two ways the host moves a joint, behind one small protocol (:class:`JointDriver`).
+
+``CspDriver`` (cyclic synchronous position, mode 8: every CiA 402 drive's path) evaluates the
+joint's quintics itself and streams the target position every SYNC, with the feed-forward the
+drive maps (torque offset from the runtime's inverse dynamics, or the plan's velocity as
+velocity offset), through the seed's swing-time formula where the drive has no warning tracks.
+A joint is TERMINATED once its plan has ended and its actual position has stayed within the
+position window of the goal for the window time (judged here, never on statusword bit 10,
+which CiA 402 leaves undefined in CSP).
+
+``SegmentDriver`` (the seed's segment tables, manufacturer mode -1) downloads the tables by SDO,
+arms them by PDO for a common start SYNC and follows the drive's own report of progress and
+termination in TPDO3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from hal_hil import cia402
+from hal_hil.dynamics import InertiaSegment
+from hal_hil.joint_link import JointLink
+from hal_hil.master import Master
+from hal_hil.swing_time import swing_time_set_point
+from hal_hil.tables import (
+    INERTIA_TABLE_INDEX,
+    LOCATION_TABLE_INDEX,
+    encode_inertia,
+    encode_location,
+)
+from hal_hil.trajectory import LocationSegment, plan_at, segment_at
+
+STARTED, RUNNING, TERMINATED, ERROR, STOPPED = 0x01, 0x02, 0x04, 0x08, 0x10
+
+
+class MoveError(RuntimeError):
+    """A move that cannot be prepared or started; the message says which joint and why."""
+
+
+class JointDriver(Protocol):
+    """What the runtime asks of a joint's driver; ``status`` holds the seed's bits."""
+
+    link: JointLink
+    mode: int
+    status: int
+    loc: list[LocationSegment]
+
+    def prepare(self, loc: list[LocationSegment],
+                ine: list[InertiaSegment] | None) -> None: ...
+
+    def hold(self, gravity: float) -> None:
+        """Before enabling: a set point where the joint is, so transition 4 does not jump."""
+
+    def start(self, k0: int) -> None: ...
+
+    def time_at(self, k: int) -> float | None:
+        """Time into the move of SYNC k + 1 when the host streams this joint, else None."""
+
+    def on_sync(self, k: int, torque: float | None) -> None:
+        """SYNC k went out: send what the drive latches at SYNC k + 1."""
+
+    def update(self, k: int) -> None:
+        """After SYNC k's feedback: finish the joint when it has."""
+
+    def stop(self) -> None: ...
+
+    def progress(self) -> str:
+        """For error messages: where the joint is against what it awaits."""
+
+
+@dataclass
+class _Run:
+    """Status bits and start SYNC of one joint's part in a device (shared by both drivers)."""
+
+    status: int = 0
+    k0: int | None = None
+
+    def begin(self, k0: int) -> None:
+        self.k0, self.status = k0, STARTED | RUNNING
+
+    def end(self, bits: int) -> None:
+        self.status = (self.status & ~RUNNING) | bits
+
+    @property
+    def running(self) -> bool:
+        return bool(self.status & RUNNING)
+
+
+class CspDriver:
+    mode = cia402.Mode.CSP
+
+    def __init__(self, master: Master, link: JointLink) -> None:
+        self.master, self.link = master, link
+        self.run = _Run()
+        self.loc: list[LocationSegment] = []
+        self.end_time = 0.0
+        self.goal = 0.0
+        jc = link.cfg
+        self._host_tracks = None if link.drive_tracks else (jc.limits[0], *jc.tracks,
+                                                            jc.limits[1])
+        self.feed_forward = link.layout.feed_forward  # torque | velocity | off
+
+    @property
+    def status(self) -> int:
+        return self.run.status
+
+    @status.setter
+    def status(self, bits: int) -> None:
+        self.run.status = bits
+
+    def deflect(self, p: float) -> float:
+        """The set point the joint is sent: the seed's swing-time formula on the host when the
+        drive has no warning tracks (a drive that has them deflects it itself)."""
+        t = self._host_tracks
+        return p if t is None else swing_time_set_point(p, *t)
+
+    def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
+        self.loc = loc
+        self.end_time = sum(s.duration_ms for s in loc) * 1e-3
+        self.goal = self.link.expected_rest(plan_at(loc, self.end_time)[0])
+        self.run = _Run()
+
+    def hold(self, gravity: float) -> None:
+        ff = gravity if self.feed_forward == "torque" else 0.0
+        self.master.target(self.link.cfg.node_id, self.link.position, ff)
+
+    def start(self, k0: int) -> None:
+        self.link.in_position.reset()
+        self.run.begin(k0)
+
+    def time_at(self, k: int) -> float | None:
+        k0 = self.run.k0
+        if k0 is None or k + 1 < k0 or not self.run.running:
+            return None
+        return (k + 1 - k0) * self.master.cfg.sync_period_us * 1e-6
+
+    def on_sync(self, k: int, torque: float | None) -> None:
+        t = self.time_at(k)
+        if t is None:
+            return
+        self.link.estimator.jcb.traj = segment_at(self.loc, t)[0]
+        p, v, _ = plan_at(self.loc, t)
+        ff = {"torque": torque or 0.0, "velocity": v, "off": 0.0}[self.feed_forward]
+        self.master.target(self.link.cfg.node_id, self.deflect(p), ff)
+
+    def update(self, k: int) -> None:
+        if self.run.k0 is None or not self.run.running:
+            return
+        t = (k - self.run.k0) * self.master.cfg.sync_period_us * 1e-6
+        if t > self.end_time and self.link.in_position.feed(t, self.link.position, self.goal):
+            self.run.end(TERMINATED)
+
+    def stop(self) -> None:
+        self.run.end(STOPPED)
+        self.master.controlword(self.link.cfg.node_id, cia402.QUICK_STOP)
+
+    def progress(self) -> str:
+        w = self.link.in_position
+        return (f"at {self.link.position:.6f}, goal {self.goal:.6f} (position window {w.window:g}"
+                f" for {w.hold_s * 1e3:g} ms)")
+
+
+class SegmentDriver:
+    mode = cia402.Mode.SEGMENT_TABLES
+
+    def __init__(self, master: Master, link: JointLink) -> None:
+        self.master, self.link = master, link
+        self.run = _Run()
+        self.loc: list[LocationSegment] = []
+
+    @property
+    def status(self) -> int:
+        return self.run.status
+
+    @status.setter
+    def status(self, bits: int) -> None:
+        self.run.status = bits
+
+    def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
+        self.loc = loc
+        self.run = _Run()
+        m, link = self.master, self.link
+        m.download_block(link, LOCATION_TABLE_INDEX, 0, encode_location(loc))
+        if ine is not None:
+            m.download_block(link, INERTIA_TABLE_INDEX, 0, encode_inertia(ine))
+        got = m.read(link, LOCATION_TABLE_INDEX + 1)
+        if got != len(loc):
+            raise MoveError(f"joint {link.cfg.name}: drive holds {got} location segments, "
+                            f"{len(loc)} were sent")
+
+    def hold(self, gravity: float) -> None:
+        """Nothing to send: in segment mode without an armed table the drive holds the
+        position it has at transition 4, with the gravity load of its own model."""
+
+    def start(self, k0: int) -> None:
+        self.run.begin(k0)
+
+    def time_at(self, k: int) -> float | None:
+        return None  # the drive follows its own tables
+
+    def on_sync(self, k: int, torque: float | None) -> None:
+        """Arm the table right after SYNC k0 - 1: the drive starts it at SYNC k0, together
+        with every other joint of the device."""
+        if self.run.k0 is not None and k + 1 == self.run.k0:
+            self.master.arm_segments(self.link.cfg.node_id)
+
+    def update(self, k: int) -> None:
+        js = self.link.joint_status
+        ended = js & (TERMINATED | ERROR | STOPPED)
+        if self.run.running and js & STARTED and ended:  # (settling ends the move)
+            self.run.end(ended)
+
+    def stop(self) -> None:
+        self.run.end(STOPPED)
+        self.master.controlword(self.link.cfg.node_id, cia402.QUICK_STOP)
+
+    def progress(self) -> str:
+        lk = self.link
+        return (f"at {lk.position:.6f}, segment {lk.segment}, joint status "
+                f"0x{lk.joint_status:02X}")
+
+
+DRIVERS: dict[str, type[CspDriver] | type[SegmentDriver]] = {
+    "csp": CspDriver, "segments": SegmentDriver}
+

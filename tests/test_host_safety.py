@@ -1,0 +1,169 @@
+"""The host never leaves a drive enabled, and drives a drive from what its EDS says
+(embedded arm, virtual time; every stop asserted on the frames of the bus)."""
+
+from __future__ import annotations
+
+import re
+import struct
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from hal_hil import cia402
+from hal_hil.cli import main
+from hal_hil.drives import interpolation_period
+from hal_hil.embedded import CONFIGS, EmbeddedRobot
+from hal_hil.motion import ERROR, STARTED, TERMINATED, MotionRuntime, go_from_here
+
+OFFSETS = [[0.3, 0.2, 0.1, 0.4, -0.3, 0.5], [0.6, 0.4, 0.25, 0.8, -0.6, 1.0]]
+
+
+class Wire:
+    """Every frame on the channel, with the last controlword and statusword per node."""
+
+    def __init__(self, robot: EmbeddedRobot) -> None:
+        self.frames: list[can.Message] = []
+        robot.arm.wire.monitors.append(self.frames.append)
+
+    def last(self, can_id: int) -> bytes | None:
+        for msg in reversed(self.frames):
+            if msg.arbitration_id == can_id:
+                return bytes(msg.data)
+        return None
+
+    def controlword(self, node: int) -> int | None:
+        d = self.last(0x200 + node)
+        return None if d is None else struct.unpack_from("<H", d)[0]
+
+    def statusword(self, node: int) -> int:
+        return struct.unpack_from("<H", self.last(0x180 + node))[0]
+
+
+def copy_configs(tmp_path: Path, robot_text: str, eds_text: str | None = None) -> Path:
+    p = tmp_path / "robot.yaml"
+    p.write_text(robot_text)
+    (tmp_path / "servo_drive.eds").write_text(eds_text or (CONFIGS / "servo_drive.eds")
+                                              .read_text())
+    (tmp_path / "stanford_arm.xml").write_text((CONFIGS / "stanford_arm.xml").read_text())
+    return p
+
+
+def assert_all_disabled(robot: EmbeddedRobot, wire: Wire, nodes=range(1, 7)) -> None:
+    for n in nodes:
+        assert wire.controlword(n) == cia402.DISABLE_VOLTAGE, n
+        assert cia402.state_of(wire.statusword(n)) is cia402.State.SWITCH_ON_DISABLED, n
+        assert robot.arm.nodes[n - 1].drive.brake.is_closed, n
+
+
+@pytest.mark.parametrize("period_us", [5000, 10000, 20000])
+def test_the_arm_moves_at_each_sync_period_with_the_default_settle(tmp_path, period_us):
+    text = (CONFIGS / "robot.yaml").read_text().replace(
+        "sync_period_us: 10000", f"sync_period_us: {period_us}")
+    with EmbeddedRobot(copy_configs(tmp_path, text)) as robot:
+        rt = MotionRuntime.running(robot.master)
+        go = go_from_here(rt.positions(), OFFSETS, 600)
+        device = rt.start_move(rt.prepare_move(go), 0b111111)
+        rt.wait(device, 4.0)
+        assert device.status() == {n: STARTED | TERMINATED for n in rt.names}
+        rest = np.array(list(rt.terminate(device).values()))
+        assert np.abs(rest - np.array(go.vias[-1].positions)).max() < 0.004
+        for node in robot.arm.nodes:
+            value, exponent = node.store.value(0x60C2, 1), node.store.value(0x60C2, 2)
+            assert round(value * 10.0 ** exponent * 1e6) == period_us
+            assert node.store.value(0x1006) == period_us
+
+
+def test_interpolation_period_is_exact():
+    assert interpolation_period(10000) == (1, -2)
+    assert interpolation_period(7000) == (7, -3)
+    assert interpolation_period(500) == (5, -4)
+    assert interpolation_period(2550) == (255, -5)
+
+
+def test_an_exception_in_a_program_leaves_every_drive_disabled():
+    with EmbeddedRobot() as robot:
+        wire = Wire(robot)
+        with pytest.raises(ZeroDivisionError), MotionRuntime.running(robot.master) as rt:
+            rt.start_move(rt.prepare_move(go_from_here(rt.positions(), OFFSETS, 800)),
+                          0b111111)
+            robot.clock.sleep(0.4)  # mid-move, brakes open
+            assert not robot.arm.nodes[0].drive.brake.is_closed
+            _ = 1 / 0
+        robot.clock.sleep(0.05)
+        assert_all_disabled(robot, wire)
+
+
+def test_a_drive_that_reboots_and_refuses_its_configuration_ends_the_device(monkeypatch):
+    from canopen.sdo import SdoAbortedError
+
+    with EmbeddedRobot() as robot:
+        wire = Wire(robot)
+        rt = MotionRuntime.running(robot.master)
+        device = rt.start_move(rt.prepare_move(go_from_here(rt.positions(), OFFSETS, 800)),
+                               0b111111)
+        robot.clock.sleep(0.3)
+        node4 = robot.arm.nodes[3]
+
+        def refuse(sub, value):  # a drive that came back wrong
+            raise SdoAbortedError(0x06040041)
+
+        monkeypatch.setitem(node4.store._handlers, (0x1A00, 1), refuse)
+        robot.master.nmt(0x81, 4)  # node 4 resets (a power glitch, say)
+        rt.wait(device, 3.0)
+        status = device.status()
+        assert status["j4_wrist_roll"] & ERROR
+        assert "0x1A00:01" in device.failures["j4_wrist_roll"]
+        assert "06040041" in device.failures["j4_wrist_roll"]
+        assert robot.master.joints[4].failed
+        rt.shutdown()
+        robot.clock.sleep(0.05)
+        assert_all_disabled(robot, wire, nodes=[1, 2, 3, 5, 6])
+        assert cia402.state_of(node4.drive.statusword) is cia402.State.SWITCH_ON_DISABLED
+
+
+def test_a_drive_refusing_a_pdo_mapping_at_boot_is_one_line_and_exit_2(tmp_path, capsys):
+    # the host's copy of the EDS claims 0x6076 is mappable; the drive says it is not
+    eds = (CONFIGS / "servo_drive.eds").read_text()
+    block = re.search(r"\[6076\]\n(.*?)\n\n", eds, re.S)
+    assert block and "PDOMapping=0" in block.group(1)
+    eds = eds.replace(block.group(0), block.group(0).replace("PDOMapping=0", "PDOMapping=1"))
+    text = (CONFIGS / "robot.yaml").read_text().replace(
+        "mode: csp}\n  - {name: j2",
+        "mode: csp,\n     drive: {pdo: {tpdo2: ['0x6076']}}}\n  - {name: j2", 1)
+    cfg = copy_configs(tmp_path, text, eds)
+    assert main(["--config", str(cfg)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert re.search(r"node 1 \(j1_waist\) refused 0x1A01:01 = .*abort 0x06040041", err[0])
+
+
+def test_a_profile_the_eds_cannot_honour_is_refused_before_any_frame(tmp_path, capsys):
+    text = (CONFIGS / "robot.yaml").read_text().replace(
+        "mode: csp}\n  - {name: j2",
+        "mode: csp,\n     drive: {pdo: {tpdo2: ['0x2101']}}}\n  - {name: j2", 1)
+    assert main(["--config", str(copy_configs(tmp_path, text))]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hal-hil: joint j1_waist: tpdo2 maps 0x2101:00, which the drive's EDS "
+                   "says is not PDO-mappable"]
+
+
+def test_a_failed_move_stops_every_drive_and_exits_1(tmp_path, capsys):
+    # a position window no joint can hold: the move never terminates and times out
+    text = (CONFIGS / "robot.yaml").read_text().replace(
+        "mode: csp}\n  - {name: j2", "mode: csp,\n     drive: {position_window: 1.0e-9}}\n"
+        "  - {name: j2", 1)
+    log = tmp_path / "run.log"
+    assert main(["--config", str(copy_configs(tmp_path, text)), "--duration", "0.3",
+                 "--candump", str(log)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "j1_waist" in err[0], err
+    frames = list(can.CanutilsLogReader(str(log)))
+    for n in range(1, 7):
+        cws = [struct.unpack_from("<H", bytes(f.data))[0] for f in frames
+               if f.arbitration_id == 0x200 + n]
+        sws = [struct.unpack_from("<H", bytes(f.data))[0] for f in frames
+               if f.arbitration_id == 0x180 + n]
+        assert cws[-1] == cia402.DISABLE_VOLTAGE
+        assert cia402.state_of(sws[-1]) is cia402.State.SWITCH_ON_DISABLED
