@@ -15,16 +15,19 @@ master:
   node_timeout_ms: 350         # a drive silent this long is lost (its device stops)
   drive_timeout_ms: 500        # the drives' 0x1016 time for the master's heartbeat
 model: stanford_arm.xml        # the host's dynamics model (inertia and gravity feed-forward)
+drive_profiles:                # only a place for YAML anchors; the joints' drive: keys count
+  # this project's simulated drive (docs/connecting-a-drive.md lists every key): its
+  # statusword bit 14 (manufacturer-specific) is set while its brake is open
+  sim: &sim {brake_open_bit: 14}
 joints:
-  - {name: j1_waist,       node_id: 1, eds: servo_drive.eds,
-     encoder_counts: 131072, gear: 100, limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp}
+  - {name: j1_waist,       node_id: 1, eds: servo_drive.eds, encoder_counts: 131072, gear: 100, limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp, drive: *sim}
   - {name: j2_shoulder,    node_id: 2, eds: servo_drive.eds, encoder_counts: 131072, gear: 160,
-     limits: [-1.4, 1.4], warning_margin: 0.08, mode: csp}
+     limits: [-1.4, 1.4], warning_margin: 0.08, mode: csp, drive: *sim}
   - {name: j3_boom,        node_id: 3, eds: servo_drive.eds, encoder_counts: 4096, lead: 0.005,
-     limits: [0.0, 0.6], warning_margin: 0.02, mode: csp}
+     limits: [0.0, 0.6], warning_margin: 0.02, mode: csp, drive: *sim}
   - {name: j4_wrist_roll,  node_id: 4, eds: servo_drive.eds, encoder_counts: 16384, gear: 50,
-     limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp}
+     limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp, drive: *sim}
   - {name: j5_wrist_pitch, node_id: 5, eds: servo_drive.eds, encoder_counts: 16384, gear: 50,
-     limits: [-1.8, 1.8], warning_margin: 0.1, mode: csp}
+     limits: [-1.8, 1.8], warning_margin: 0.1, mode: csp, drive: *sim}
   - {name: j6_tool_roll,   node_id: 6, eds: servo_drive.eds, encoder_counts: 16384, gear: 50,
-     limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp}
+     limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp, drive: *sim}

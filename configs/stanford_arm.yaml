@@ -11,6 +11,10 @@ master_heartbeat_timeout_ms: 500  # missing this long (after a first one): fault
 joints:
   - name: j1_waist
     node_id: 1
+    # profile: full            # drive profile: full (default; configs/servo_drive.eds) or plain
+    #                          # (a standard-only CiA 402 drive, configs/plain_drive.eds)
+    # initial_position: 0.0    # rad or m, where the joint starts (default 0.0; inside the
+    #                          # model's range)
     encoder_counts: 131072     # increments per motor revolution (0x608F:01)
     gear: 100                  # motor revolutions per joint revolution
     warning_margin: 0.1        # W1 = L1 + margin, W2 = L2 - margin (L from the model's range)

@@ -2,9 +2,18 @@
 modes (profile position, cyclic synchronous position, segment tables), brake, servo and safety.
 
 It talks to its joint only through :class:`firmware_model.port.JointPort` and never imports
-MuJoCo; the plant and the rack of nodes live in ``sim_bridge``.
+MuJoCo; the plant and the rack of nodes live in ``sim_bridge``. A node is one of the drive
+profiles of ``drive_profile.py``: the full hal-hil drive (default) or a plain standard-only one.
 """
 
+from firmware_model.drive_profile import (
+    FULL_PROFILE,
+    PLAIN_EDS,
+    PLAIN_PROFILE,
+    DriveProfile,
+    profile_named,
+)
 from firmware_model.node import DEFAULT_EDS, ServoNode
 
-__all__ = ["DEFAULT_EDS", "ServoNode"]
+__all__ = ["DEFAULT_EDS", "FULL_PROFILE", "PLAIN_EDS", "PLAIN_PROFILE", "DriveProfile",
+           "ServoNode", "profile_named"]

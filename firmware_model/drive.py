@@ -27,6 +27,14 @@ from firmware_model.cia402 import (
     State,
     StopRamp,
 )
+from firmware_model.drive_profile import (
+    FULL_PROFILE,
+    MODE_CSP,
+    MODE_NONE,
+    MODE_PROFILE_POSITION,
+    MODE_SEGMENT_TABLE,
+    DriveProfile,
+)
 from firmware_model.port import JointPort
 from firmware_model.profile import Demand, profile_step, ramp_to_standstill
 from firmware_model.segments import (
@@ -38,11 +46,7 @@ from firmware_model.segments import (
 from firmware_model.servo import ServoLaw
 from firmware_model.swing_time import WarningTracks
 
-MODE_NONE = 0
-MODE_PROFILE_POSITION = 1
-MODE_CSP = 8
-MODE_SEGMENT_TABLE = -1
-SUPPORTED_MODES = frozenset({MODE_NONE, MODE_PROFILE_POSITION, MODE_CSP, MODE_SEGMENT_TABLE})
+SUPPORTED_MODES = FULL_PROFILE.modes  # the full profile's; a drive takes its profile's
 
 EMCY_FOLLOWING_ERROR = 0x8611
 
@@ -86,7 +90,9 @@ class DriveParams:
     quick_stop_deceleration: float = 8.0
     sw_min: float = -math.inf
     sw_max: float = math.inf
-    tracks: WarningTracks = field(default_factory=lambda: WarningTracks(-3.0, -2.8, 2.8, 3.0))
+    # None: no warning tracks (a profile without them)
+    tracks: WarningTracks | None = field(
+        default_factory=lambda: WarningTracks(-3.0, -2.8, 2.8, 3.0))
     standstill_velocity: float = 0.002
     stop_timeout_us: int = 2_000_000
     halt_option: int = 1
@@ -98,8 +104,12 @@ class Drive:
     """One axis of a CiA 402 servo drive."""
 
     def __init__(self, port: JointPort, servo_period_us: int = 1000,
-                 params: DriveParams | None = None) -> None:
+                 params: DriveParams | None = None,
+                 profile: DriveProfile = FULL_PROFILE) -> None:
         self.port = port
+        self.profile = profile
+        self._brake_open_mask = profile.brake_open_mask
+        self._csp_target_reached = profile.csp_target_reached
         self.dt_us = servo_period_us
         self.dt = servo_period_us * 1e-6
         self.params = params or DriveParams()
@@ -180,7 +190,7 @@ class Drive:
 
     def request_mode(self, mode: int) -> None:
         self._fast = False
-        if mode not in SUPPORTED_MODES:
+        if mode not in self.profile.modes:
             raise ValueError(f"mode of operation {mode} is not supported")
         self.mode_requested = mode
 
@@ -434,7 +444,7 @@ class Drive:
             if self.following_error_flag:
                 sw |= 0x2000
         if self.brake.is_open:
-            sw |= 0x4000  # manufacturer-specific bit 14: brake open
+            sw |= self._brake_open_mask  # manufacturer-specific (full profile: bit 14)
         return sw
 
     def _following_command(self) -> bool:
@@ -593,7 +603,7 @@ class Drive:
         elif s > prm.sw_max:
             s, v, self.internal_limit = prm.sw_max, 0.0, True
         tr = prm.tracks
-        if s > tr.w2 or s < tr.w1:
+        if tr is not None and (s > tr.w2 or s < tr.w1):
             self.internal_limit = True
             w, d = (tr.w2, tr.l2 - tr.w2) if s > tr.w2 else (tr.w1, tr.l1 - tr.w1)
             slope = d * d / (d + (s - w)) ** 2
@@ -617,6 +627,10 @@ class Drive:
         prm = self.params
         if self.sm.state != State.OPERATION_ENABLED:
             self.target_reached = False
+            self._in_window_since_us = None
+            return
+        if self.mode == MODE_CSP and not self._csp_target_reached:
+            self.target_reached = False  # CiA 402 defines bit 10 for the profile modes only
             self._in_window_since_us = None
             return
         if self.halted:
@@ -654,7 +668,9 @@ class Drive:
         # The target itself is limited (software limits, and never beyond L1/L2), so that the
         # generator does not run on outside the range while the set point is clamped.
         prm = self.params
-        lo, hi = max(prm.sw_min, prm.tracks.l1), min(prm.sw_max, prm.tracks.l2)
+        lo, hi = prm.sw_min, prm.sw_max
+        if prm.tracks is not None:
+            lo, hi = max(lo, prm.tracks.l1), min(hi, prm.tracks.l2)
         self._pp_limited = not lo <= target <= hi
         target = min(max(target, lo), hi)
         if self._pp_target is None or cw & 0x20:  # idle, or change set immediately

@@ -8,7 +8,8 @@ callable it was given. It never sleeps, never reads a clock and owns no thread.
 Services (CiA 301): boot-up and NMT, heartbeat producer (0x1017) and consumer (0x1016, loss
 handled per 0x6007), SYNC consumer (0x1005), SDO server (canopen's, hardened), RPDO/TPDO with
 remapping (``pdo.py``), EMCY with 0x1001/0x1003 (``emcy.py``). The object dictionary comes from
-the EDS that masters load too (``configs/servo_drive.eds``).
+the EDS that masters load too: ``configs/servo_drive.eds``, or another per drive profile
+(``drive_profile.py``: ``PLAIN_PROFILE`` is a standard-only drive, ``configs/plain_drive.eds``).
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import canopen
 from canopen.sdo import SdoAbortedError
 
 from firmware_model.cia402 import BRAKE_RELEASED_STATES, OptionCodes
-from firmware_model.drive import SUPPORTED_MODES, Drive, DriveParams, DriveRefusalError
+from firmware_model.drive import Drive, DriveParams, DriveRefusalError
+from firmware_model.drive_profile import DEFAULT_EDS, FULL_PROFILE, DriveProfile
 from firmware_model.emcy import ERR_COMMUNICATION, ERR_GENERIC, EmcyProducer
 from firmware_model.nmt import (
     EMCY_STATES,
@@ -53,7 +54,6 @@ from firmware_model.swing_time import WarningTrackError, WarningTracks
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_EDS = Path(__file__).resolve().parent.parent / "configs" / "servo_drive.eds"
 EMCY_HEARTBEAT = 0x8130
 EMCY_SYNC_LENGTH = 0x8240
 EMCY_SYNC_LOST = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (monitoring on)
@@ -66,8 +66,6 @@ PARAM_OBJECTS = (0x2010, 0x2400, 0x2500, 0x2600, 0x2610, 0x2611, 0x2000, 0x605A,
 LOCKED_WHEN_ENABLED = (0x2010, 0x608F)
 
 Transmit = Callable[[int, bytes], None]
-
-_OD_CACHE: dict[tuple[str, int], canopen.ObjectDictionary] = {}
 
 
 def _int32(x: float) -> int:
@@ -82,16 +80,13 @@ def _int16(x: float) -> int:
     return max(-0x8000, min(0x7FFF, round(x)))
 
 
-def load_od(eds: str | Path, node_id: int) -> canopen.ObjectDictionary:
-    """canopen's EDS import; a fresh dictionary per node (values differ per node id)."""
-    return canopen.import_od(str(eds), node_id)
-
-
 class ServoNode:
-    """A CiA 402 servo drive node with one axis."""
+    """A CiA 402 servo drive node with one axis, of the given drive profile (its object
+    dictionary is ``eds`` if given, else the profile's)."""
 
     def __init__(self, node_id: int, port: JointPort, transmit: Transmit | None = None, *,
-                 eds: str | Path = DEFAULT_EDS, servo_period_us: int = 1000,
+                 profile: DriveProfile = FULL_PROFILE, eds: str | Path | None = None,
+                 servo_period_us: int = 1000,
                  stored: dict[tuple[int, int], Any]
                  | Sequence[tuple[int, int, Any]] | None = None) -> None:
         if not 1 <= node_id <= 127:
@@ -101,8 +96,9 @@ class ServoNode:
         self.transmit: Transmit = transmit or (lambda can_id, data: None)
         self.servo_period_us = servo_period_us
         self.now_us = 0
-        self.od = load_od(eds, node_id)
-        self.store = ObjectStore(node_id, self.od, self._send)
+        self.profile = profile
+        self.od, hidden = profile.object_dictionary(node_id, eds)
+        self.store = ObjectStore(node_id, self.od, self._send, hidden=hidden)
         self.emcy = EmcyProducer(self._send)
         self.emcy.cob_id = 0x80 + node_id
         self.pdo = PdoEngine(self.store, self._send, self._emcy_warning)
@@ -138,7 +134,7 @@ class ServoNode:
         self._reset(NMT_RESET_NODE)
 
     def _new_drive(self) -> Drive:
-        d = Drive(self.port, self.servo_period_us, DriveParams())
+        d = Drive(self.port, self.servo_period_us, DriveParams(), self.profile)
         d.emcy_hook = self._on_fault
         d.fault_reset_hook = self._on_fault_reset
         return d
@@ -378,7 +374,7 @@ class ServoNode:
             node.drive.write_controlword(v)
 
         def mode(sub: int, v: int) -> None:
-            if v not in SUPPORTED_MODES:
+            if v not in node.profile.modes:
                 raise SdoAbortedError(ABORT_INVALID_VALUE)
             if node.drive.follower is not None and v != node.drive.mode:
                 raise SdoAbortedError(ABORT_STATE)  # a segment move is running
@@ -475,7 +471,8 @@ class ServoNode:
             quick_stop_deceleration=v(0x6085) / cpu,
             sw_min=-math.inf if lo == hi == 0 else lo / cpu,
             sw_max=math.inf if lo == hi == 0 else hi / cpu,
-            tracks=WarningTracks(*(v(0x2500, i) for i in (1, 2, 3, 4))),
+            tracks=WarningTracks(*(v(0x2500, i) for i in (1, 2, 3, 4)))
+            if self.profile.warning_tracks else None,
             standstill_velocity=v(0x2610) / cpu,
             stop_timeout_us=v(0x2611) * 1000,
             halt_option=v(0x605D),

@@ -11,7 +11,10 @@ segmented SDO. This module adds what a drive needs on top:
 * resets that restore the EDS defaults (reset node) or the communication area only
   (reset communication), then replay the stored configuration into the drive;
 * an SDO server hardened against garbage: frames of the wrong length are ignored, segments
-  outside a transfer are refused, and a transfer's target is checked before its first segment.
+  outside a transfer are refused, and a transfer's target is checked before its first segment;
+* internal objects (``hidden``): the drive's own parameters that its profile keeps off the
+  bus. They are stored and written like any other, but an SDO transfer naming one is aborted
+  with 0x06020000 (object does not exist), as is a PDO mapping entry (``find_public``).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from canopen.sdo import SdoAbortedError, SdoServer
 from canopen.sdo.base import CrcXmodem
 from canopen.sdo.constants import (
     REQUEST_BLOCK_DOWNLOAD,
+    REQUEST_BLOCK_UPLOAD,
     REQUEST_DOWNLOAD,
     REQUEST_SEGMENT_DOWNLOAD,
     REQUEST_SEGMENT_UPLOAD,
@@ -61,6 +65,10 @@ STRUCT_CODES = {
 }
 
 
+# client commands that name an object (index, sub-index in bytes 1-3)
+_INITIATES = (REQUEST_UPLOAD, REQUEST_DOWNLOAD, REQUEST_BLOCK_UPLOAD, REQUEST_BLOCK_DOWNLOAD)
+
+
 class DriveSdoServer(SdoServer):
     """canopen's SDO server, with a drive's robustness against malformed requests."""
 
@@ -84,6 +92,13 @@ class DriveSdoServer(SdoServer):
             self._block_end(data)
             return
         ccs = data[0] & 0xE0
+        if self._node.hidden and ccs in _INITIATES and not (
+                ccs == REQUEST_BLOCK_DOWNLOAD and data[0] & 0x01):  # (block end: no index)
+            index, subindex = struct.unpack_from("<HB", data, 1)
+            if index in self._node.hidden:  # internal: not in the public dictionary
+                self._index, self._subindex = index, subindex
+                self.abort(ABORT_NOT_IN_OD)
+                return
         if (ccs == REQUEST_SEGMENT_DOWNLOAD and self._active != "download") \
                 or (ccs == REQUEST_SEGMENT_UPLOAD and self._active != "upload"):
             self.abort(ABORT_COMMAND)  # a segment outside any transfer
@@ -209,8 +224,10 @@ class ObjectStore(canopen.LocalNode):
     """A LocalNode whose writes go through drive handlers and whose resets follow CiA 301."""
 
     def __init__(self, node_id: int, od: canopen.ObjectDictionary,
-                 send: Callable[[int, bytes], None]) -> None:
+                 send: Callable[[int, bytes], None], hidden: frozenset[int] = frozenset()
+                 ) -> None:
         super().__init__(node_id, od)
+        self.hidden = hidden  # internal objects: off the bus (SDO and PDO mapping)
         # LocalNode wires its own NmtSlave/heartbeat thread to 0x1017; this node does NMT and
         # heartbeat itself in virtual time, so drop that callback.
         self._write_callbacks.clear()
@@ -245,6 +262,12 @@ class ObjectStore(canopen.LocalNode):
 
     # ---- access -------------------------------------------------------------------------------
     def find(self, index: int, subindex: int) -> ODVariable:
+        return self._find_object(index, subindex)
+
+    def find_public(self, index: int, subindex: int) -> ODVariable:
+        """``find`` for the bus's view: an internal object does not exist (0x06020000)."""
+        if index in self.hidden:
+            raise SdoAbortedError(ABORT_NOT_IN_OD)
         return self._find_object(index, subindex)
 
     def check_writable(self, index: int, subindex: int) -> None:

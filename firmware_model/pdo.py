@@ -145,7 +145,7 @@ class PdoEngine:
                 raise SdoAbortedError(ABORT_PARAM_INCOMPATIBLE)
             return bits
         try:
-            obj = self.store.find(index, sub)
+            obj = self.store.find_public(index, sub)
         except SdoAbortedError:
             raise SdoAbortedError(ABORT_NOT_IN_OD) from None
         if not obj.pdo_mappable or obj.data_type not in STRUCT_CODES:

@@ -60,6 +60,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--mode", choices=["csp", "segments"], help="drive mode for every joint")
     ap.add_argument("--candump", metavar="FILE", help="embedded: write the bus as candump -L")
     ap.add_argument("--duration", type=float, default=1.0, help="seconds per segment")
+    ap.add_argument("--enable-timeout", type=float, default=MotionRuntime.enable_timeout_s,
+                    metavar="S", help="seconds to wait for the drives to enable and settle")
     return ap.parse_args(argv)
 
 
@@ -132,7 +134,7 @@ def _main(args: argparse.Namespace, cfg, interface: str) -> int:
             return _refuse(str(exc))
         with master:
             try:
-                return run(cfg, master, args.duration)
+                return run(cfg, master, args.duration, args.enable_timeout)
             except USER_ERRORS as exc:
                 problems = master.stop_drives()
                 enabled_any = bool(problems) or master.was_enabled
@@ -145,8 +147,9 @@ def _main(args: argparse.Namespace, cfg, interface: str) -> int:
             bus.shutdown()
 
 
-def run(cfg, master: Master, duration: float) -> int:
+def run(cfg, master: Master, duration: float, enable_timeout_s: float = 2.0) -> int:
     rt = MotionRuntime.running(master, settle_s=0.1)
+    rt.enable_timeout_s = enable_timeout_s
     names = rt.names
     for note in master.notes:
         print(note)

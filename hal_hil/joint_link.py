@@ -151,6 +151,12 @@ class JointLink:
         return self.tpdo_count > 0 and self.state in cia402.DISABLED and (
             bit is None or not self.statusword >> bit & 1)
 
+    def disabled_seen(self) -> bool:
+        """Switch on disabled (or Fault) reported: where every way out of the host leaves a
+        drive, its power stage off and its brake applied."""
+        return self.power_off_seen() and self.state in (cia402.State.SWITCH_ON_DISABLED,
+                                                        cia402.State.FAULT)
+
     def brake_released(self) -> bool | None:
         """From the profile's ``brake_open_bit``; None when the drive does not say."""
         bit = self.cfg.drive.brake_open_bit

@@ -398,17 +398,17 @@ class Master:
             lk.commanded = False
 
         def off(lk: JointLink) -> bool:
-            return lk.power_off_seen() or lk.silent(clock.now())
+            return lk.disabled_seen() or lk.silent(clock.now())
 
         with contextlib.suppress(HostTimeoutError):
             clock.wait_until(lambda: all(off(lk) for lk in links), timeout_s,
                              "every drive's power stage off")
         problems = []
         for lk in links:
-            if lk.silent(clock.now()) and not lk.power_off_seen():
+            if lk.silent(clock.now()) and not lk.disabled_seen():
                 problems.append(f"{self._who(lk)} not answering (last seen "
                                 f"{cia402.describe(lk.statusword)})")
-            elif not lk.power_off_seen():
+            elif not lk.disabled_seen():
                 problems.append(f"{self._who(lk)} still {cia402.describe(lk.statusword)}")
         for p in problems:
             logger.error("%s", p)

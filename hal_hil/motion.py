@@ -241,7 +241,8 @@ class MotionRuntime:
 
         def await_all(ok, what: str, seen) -> None:
             try:
-                clock.wait_until(lambda: all([ok(d) for d in drivers]), left(), what)  # feed every one
+                # a list, not a generator: every watch is fed each time
+                clock.wait_until(lambda: all([ok(d) for d in drivers]), left(), what)
             except HostTimeoutError as exc:
                 bad = [f"{d.link.cfg.name} {seen(d)}" for d in drivers if not ok(d)]
                 raise MoveError(f"{exc}: {'; '.join(bad)}") from None

@@ -6,7 +6,7 @@ through the CiA 402 state machine (SDO), streams a quintic move of all six joint
 each SYNC, reads the positions back from the TPDOs, then quick-stops and disables so every
 brake closes, and reports the tracking error per joint.
 
-    hal-arm-demo [--sync-ms 10] [--duration 2.0] [--candump run.log]
+    hal-arm-demo [--sync-ms 10] [--duration 2.0] [--candump run.log] [--config rack.yaml]
 """
 
 from __future__ import annotations
@@ -15,20 +15,23 @@ import argparse
 import math
 import struct
 import sys
+from pathlib import Path
 
 import can
 import canopen
 import numpy as np
 
-from firmware_model import DEFAULT_EDS
 from firmware_model.cia402 import state_from_statusword
 from firmware_model.segments import LocationSegment
-from sim_bridge.embedded import EmbeddedArm
+from sim_bridge.config import ConfigError
+from sim_bridge.embedded import DEFAULT_CONFIG, EmbeddedArm
 
 
 class CspStreamer:
     """A minimal CSP master on an embedded arm: canopen's SDO client for configuration,
-    raw RPDO2/SYNC frames for the stream. (The real master is hal_hil's.)"""
+    raw RPDO2/SYNC frames for the stream, each drive by its own profile's EDS (RPDO2 is the
+    target position, padded with a zero torque offset where the default mapping has one).
+    (The real master is hal_hil's.)"""
 
     def __init__(self, arm: EmbeddedArm, sync_us: int = 10_000) -> None:
         self.arm = arm
@@ -36,9 +39,12 @@ class CspStreamer:
         self.net = canopen.Network(arm.host_bus)
         arm.host_bus.add_listener(
             lambda m: self.net.notify(m.arbitration_id, m.data, m.timestamp))
-        self.nodes = [self.net.add_node(canopen.RemoteNode(n.id, str(DEFAULT_EDS)))
+        self.nodes = [self.net.add_node(canopen.RemoteNode(n.id, str(n.profile.eds)))
                       for n in arm.nodes]
         self.cpu = [n.drive.params.counts_per_unit for n in arm.nodes]
+        for n in arm.nodes:
+            n.pdo.compile()
+        self._rpdo2_pad = [bytes(n.pdo.rpdos[1].fmt.size - 4) for n in arm.nodes]
         self.feedback: dict[int, int] = {}
         arm.host_bus.add_listener(self._tpdo)
 
@@ -65,8 +71,8 @@ class CspStreamer:
 
     def cycle(self, targets) -> None:
         """One SYNC period: targets by RPDO2 (latched by the drives), SYNC, the period runs."""
-        for n, q, cpu in zip(self.nodes, targets, self.cpu, strict=True):
-            self.send(0x300 + n.id, struct.pack("<ih", round(q * cpu), 0))
+        for n, q, cpu, pad in zip(self.nodes, targets, self.cpu, self._rpdo2_pad, strict=True):
+            self.send(0x300 + n.id, struct.pack("<i", round(q * cpu)) + pad)
         self.send(0x080, b"")
         self.arm.run_for(self.sync_us * 1e-6)
 
@@ -80,8 +86,9 @@ def quintic(q0: float, q1: float, s: float) -> float:
     return float(LocationSegment.rest_to_rest(q0, q1, 1).position(min(max(s, 0.0), 1.0)))
 
 
-def run(sync_ms: float, duration: float, candump: str | None) -> int:
-    with EmbeddedArm(candump=candump) as arm:
+def run(sync_ms: float, duration: float, candump: str | None,
+        config: str | Path = DEFAULT_CONFIG) -> int:
+    with EmbeddedArm(config, candump=candump) as arm:
         master = CspStreamer(arm, round(sync_ms * 1000))
         names = [j.name for j in arm.config.joints]
         print(f"rack: {len(arm.nodes)} drives booted, "
@@ -124,12 +131,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sync-ms", type=float, default=10.0, help="SYNC period (ms)")
     ap.add_argument("--duration", type=float, default=2.0, help="move duration (s)")
     ap.add_argument("--candump", metavar="FILE", help="write the bus traffic as candump -L")
+    ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="rack YAML")
     args = ap.parse_args(argv)
     if not (1.0 <= args.sync_ms <= 100.0 and float(args.sync_ms).is_integer()):
         ap.exit(2, "hal-arm-demo: --sync-ms must be a whole number of ms from 1 to 100\n")
     if not (math.isfinite(args.duration) and 0.2 <= args.duration <= 60.0):
         ap.exit(2, "hal-arm-demo: --duration must be 0.2..60 s\n")
-    return run(args.sync_ms, args.duration, args.candump)
+    try:
+        return run(args.sync_ms, args.duration, args.candump, args.config)
+    except ConfigError as exc:
+        ap.exit(2, f"hal-arm-demo: {exc}\n")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@ time, until stopped.
 
     hal-sim --interface socketcan --channel vcan0            # separate processes on vcan0
     hal-sim --config configs/stanford_arm.yaml --interface inproc --channel arm
+    hal-sim --config configs/stanford_arm_plain.yaml ...      # six plain CiA 402 drives
 
 It powers the drives on (each sends its boot-up message), then serves the bus: the rack steps
 its plant on each SYNC it receives and free-runs at the servo rate while there is none. It logs
@@ -86,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     log.info("%d drives on %s %s at %d bit/s, servo %d us; Ctrl-C stops",
              len(rack.nodes), args.interface, args.channel, bitrate, cfg.servo_period_us)
+    for node in rack.nodes:
+        log.info("node %d (%s): %s profile, %s", node.id, names[node.id], node.profile.name,
+                 node.profile.eds.name)
     period_s = cfg.servo_period_us * 1e-6
     if wire is not None:
         bus.add_listener(rack.on_message)

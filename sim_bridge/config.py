@@ -13,6 +13,8 @@ from typing import Any
 
 import yaml
 
+from firmware_model.drive_profile import PROFILES
+
 
 class ConfigError(ValueError):
     """A configuration problem: ``file: key: reason``."""
@@ -48,6 +50,8 @@ class JointConfig:
     max_torque: float
     brake: BrakeConfig
     gains: GainsConfig
+    profile: str = "full"  # drive profile name (firmware_model.drive_profile.PROFILES)
+    initial_position: float = 0.0  # rad or m: where the plant's joint starts
 
     def counts_per_unit(self, prismatic: bool) -> float:
         """Encoder counts per rad (revolute) or per m (prismatic)."""
@@ -92,6 +96,32 @@ def _get(d: dict, key: str, where: str, path: Path, kind: type | tuple, default:
 NUM = (int, float)
 
 
+class _JointRanges:
+    """The model's joint ranges, loaded on first use (only ``initial_position`` needs them)."""
+
+    def __init__(self, path: Path, model: Path) -> None:
+        self.path, self.model_path = path, model
+        self._model: Any = None
+
+    def of(self, joint: str, key: str) -> tuple[float, float]:
+        import mujoco
+
+        if self._model is None:
+            try:
+                self._model = mujoco.MjModel.from_xml_path(str(self.model_path))
+            except ValueError as exc:
+                raise ConfigError(self.path, "model", f"cannot load {self.model_path}: "
+                                  f"{str(exc).splitlines()[0]}") from None
+        m = self._model
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)
+        if jid < 0:
+            raise ConfigError(self.path, key, f"no joint {joint!r} in {self.model_path}")
+        if not m.jnt_limited[jid]:
+            return -math.inf, math.inf
+        lo, hi = m.jnt_range[jid]
+        return float(lo), float(hi)
+
+
 def load_rack_config(path: str | Path) -> RackConfig:
     path = Path(path)
     try:
@@ -126,6 +156,7 @@ def load_rack_config(path: str | Path) -> RackConfig:
                       reason="must list at least one joint")
     joints = []
     seen: set[int] = set()
+    ranges = _JointRanges(path, model)
     for i, j in enumerate(joints_raw):
         w = f"joints[{i}]."
         if not isinstance(j, dict):
@@ -139,8 +170,18 @@ def load_rack_config(path: str | Path) -> RackConfig:
         g = _get(j, "gains", w, path, dict)
         positive = (lambda v: v > 0, "must be positive")
         nonneg = (lambda v: v >= 0, "must not be negative")
+        name = _get(j, "name", w, path, str)
+        profile = _get(j, "profile", w, path, str, "full", lambda v: v in PROFILES,
+                       f"must be one of {', '.join(sorted(PROFILES))}")
+        initial = 0.0
+        if "initial_position" in j:
+            lo, hi = ranges.of(name, f"{w}name")
+            initial = float(_get(j, "initial_position", w, path, NUM,
+                                 check=lambda v, lo=lo, hi=hi: lo <= v <= hi,
+                                 reason=f"must lie in the joint's range [{lo}, {hi}] "
+                                        f"of the model"))
         joints.append(JointConfig(
-            name=_get(j, "name", w, path, str),
+            name=name,
             node_id=node_id,
             encoder_counts=_get(j, "encoder_counts", w, path, int, check=positive[0],
                                 reason=positive[1]),
@@ -163,6 +204,8 @@ def load_rack_config(path: str | Path) -> RackConfig:
                 ki=_get(g, "ki", f"{w}gains.", path, NUM, 0.0, *nonneg),
                 integral_limit=_get(g, "integral_limit", f"{w}gains.", path, NUM, 0.0,
                                     *nonneg)),
+            profile=profile,
+            initial_position=initial,
         ))
     return RackConfig(path=path, model=model, servo_period_us=servo, bitrate=bitrate,
                       sync_period_us=sync, sync_timeout_periods=float(timeout),

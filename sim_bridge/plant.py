@@ -38,11 +38,13 @@ _quiet_timers_where_clocks_are_slow()
 
 @dataclass(frozen=True)
 class JointSpec:
-    """What the plant needs of a joint: its name in the model, encoder resolution, brake."""
+    """What the plant needs of a joint: its name in the model, encoder resolution, brake,
+    and where it starts."""
 
     name: str
     counts_per_unit: float
     brake_holding: float
+    initial_position: float = 0.0
 
 
 class MujocoJointPort:
@@ -102,6 +104,8 @@ class MujocoPlant:
         self.brakes = np.ones(len(self.specs), dtype=bool)
         self.model.dof_frictionloss[self._dofs] = np.maximum(self._free_friction, self._holding)
         self.ports = [MujocoJointPort(self, i) for i in range(len(self.specs))]
+        for jid, spec in zip(self.joint_ids, self.specs, strict=True):
+            self.data.qpos[self.model.jnt_qposadr[jid]] = spec.initial_position
         mujoco.mj_forward(self.model, self.data)
 
     def is_prismatic(self, index: int) -> bool:

@@ -23,6 +23,7 @@ from collections.abc import Callable
 import can
 
 from firmware_model.cia402 import Command
+from firmware_model.drive_profile import profile_named
 from firmware_model.node import ServoNode
 from sim_bridge.config import JointConfig, RackConfig
 from sim_bridge.inproc_bus import VirtualCanChannel
@@ -72,7 +73,7 @@ class Rack:
         self.servo_us = config.servo_period_us
         specs = []
         for jc in config.joints:
-            specs.append(JointSpec(jc.name, 1.0, jc.brake.holding))
+            specs.append(JointSpec(jc.name, 1.0, jc.brake.holding, jc.initial_position))
         self.plant = MujocoPlant(config.model, specs)
         self.nodes: list[ServoNode] = []
         for i, jc in enumerate(config.joints):
@@ -85,6 +86,7 @@ class Rack:
             self.plant.ports[i].set_resolution(cpu)
             lo, hi = self.plant.joint_range(i)
             node = ServoNode(jc.node_id, self.plant.ports[i], self._transmit,
+                             profile=profile_named(jc.profile),
                              servo_period_us=self.servo_us,
                              stored=commissioning(jc, cpu, prismatic, lo, hi,
                                                   config.master_node_id,

@@ -159,10 +159,21 @@ def test_boot_names_the_missing_node(tmp_path):
 
 
 @pytest.mark.parametrize(("old", "new", "key"), [
-    ("mode: csp}", "mode: fast}", "joints[0].mode"),
+    ("mode: csp,", "mode: fast,", "joints[0].mode"),
     ("sync_period_us: 10000", "sync_period_us: 10", "bus.sync_period_us"),
-    ("limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp}\n  - {name: j2",
-     "limits: [2.9, -2.9], warning_margin: 0.1, mode: csp}\n  - {name: j2", "joints[0].limits"),
+    ("limits: [-2.9, 2.9], warning_margin: 0.1, mode: csp, drive: *sim}\n  - {name: j2",
+     "limits: [2.9, -2.9], warning_margin: 0.1, mode: csp, drive: *sim}\n  - {name: j2",
+     "joints[0].limits"),
+    ("drive: *sim}\n  - {name: j2", "drive: {feed_forward: maybe}}\n  - {name: j2",
+     "joints[0].drive.feed_forward"),
+    ("drive: *sim}\n  - {name: j2", "drive: {pdo: {rpdo9: []}}}\n  - {name: j2",
+     "joints[0].drive.pdo.rpdo9"),
+    ("drive: *sim}\n  - {name: j2", "drive: {brake_open_bit: 10}}\n  - {name: j2",
+     "joints[0].drive.brake_open_bit"),
+    ("drive: *sim}\n  - {name: j2", "drive: {startup_sdo: [{index: zz, value: 1}]}}\n  - {name: j2",
+     "joints[0].drive.startup_sdo[0].index"),
+    ("drive: *sim}\n  - {name: j2", "drive: {brakes: 1}}\n  - {name: j2",
+     "joints[0].drive.brakes"),
 ])
 def test_config_errors_name_file_key_and_reason(tmp_path, old, new, key):
     p = robot_yaml(tmp_path, "csp")

@@ -16,6 +16,7 @@ from hal_hil.cli import main
 from hal_hil.drives import interpolation_period
 from hal_hil.embedded import CONFIGS, EmbeddedRobot
 from hal_hil.motion import ERROR, STARTED, TERMINATED, MotionRuntime, go_from_here
+from hal_hil.trajectory import plan_at
 
 OFFSETS = [[0.3, 0.2, 0.1, 0.4, -0.3, 0.5], [0.6, 0.4, 0.25, 0.8, -0.6, 1.0]]
 
@@ -130,7 +131,7 @@ def test_a_drive_refusing_a_pdo_mapping_at_boot_is_one_line_and_exit_2(tmp_path,
     assert block and "PDOMapping=0" in block.group(1)
     eds = eds.replace(block.group(0), block.group(0).replace("PDOMapping=0", "PDOMapping=1"))
     text = (CONFIGS / "robot.yaml").read_text().replace(
-        "mode: csp}\n  - {name: j2",
+        "mode: csp, drive: *sim}\n  - {name: j2",
         "mode: csp,\n     drive: {pdo: {tpdo2: ['0x6076']}}}\n  - {name: j2", 1)
     cfg = copy_configs(tmp_path, text, eds)
     assert main(["--config", str(cfg)]) == 2
@@ -141,7 +142,7 @@ def test_a_drive_refusing_a_pdo_mapping_at_boot_is_one_line_and_exit_2(tmp_path,
 
 def test_a_profile_the_eds_cannot_honour_is_refused_before_any_frame(tmp_path, capsys):
     text = (CONFIGS / "robot.yaml").read_text().replace(
-        "mode: csp}\n  - {name: j2",
+        "mode: csp, drive: *sim}\n  - {name: j2",
         "mode: csp,\n     drive: {pdo: {tpdo2: ['0x2101']}}}\n  - {name: j2", 1)
     assert main(["--config", str(copy_configs(tmp_path, text))]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -152,8 +153,8 @@ def test_a_profile_the_eds_cannot_honour_is_refused_before_any_frame(tmp_path, c
 def test_a_failed_move_stops_every_drive_and_exits_1(tmp_path, capsys):
     # a position window no joint can hold: the move never terminates and times out
     text = (CONFIGS / "robot.yaml").read_text().replace(
-        "mode: csp}\n  - {name: j2", "mode: csp,\n     drive: {position_window: 1.0e-9}}\n"
-        "  - {name: j2", 1)
+        "mode: csp, drive: *sim}\n  - {name: j2",
+        "mode: csp,\n     drive: {position_window: 1.0e-9}}\n  - {name: j2", 1)
     log = tmp_path / "run.log"
     assert main(["--config", str(copy_configs(tmp_path, text)), "--duration", "0.3",
                  "--candump", str(log)]) == 1
@@ -167,3 +168,73 @@ def test_a_failed_move_stops_every_drive_and_exits_1(tmp_path, capsys):
                if f.arbitration_id == 0x180 + n]
         assert cws[-1] == cia402.DISABLE_VOLTAGE
         assert cia402.state_of(sws[-1]) is cia402.State.SWITCH_ON_DISABLED
+
+
+def track_worst(robot: EmbeddedRobot, device, move, lag: int = 2) -> np.ndarray:
+    """Worst |measured - planned| per joint while the device runs (CSP latency ``lag``)."""
+    period = robot.config.sync_period_us * 1e-6
+    worst = np.zeros(len(move.location))
+    while not device.finished:
+        robot.clock.sleep(period)
+        t = (robot.master.sync_count - device.start_sync - lag) * period
+        if t >= 0:
+            plan = np.array([plan_at(table, t)[0] for table in move.location])
+            meas = np.array([lk.position for lk in robot.master.joints.values()])
+            worst = np.maximum(worst, np.abs(meas - plan))
+        assert robot.clock.now() < 15.0
+    return worst
+
+
+@pytest.mark.parametrize("kind", ["plain", "mixed"])
+def test_the_host_moves_plain_and_mixed_racks(kind):
+    robot_cfg, rack_cfg = CONFIGS / f"robot_{kind}.yaml", CONFIGS / f"stanford_arm_{kind}.yaml"
+    with EmbeddedRobot(robot_cfg, rack_cfg) as robot:
+        wire = Wire(robot)
+        rt = MotionRuntime.running(robot.master)
+        start = np.array(rt.positions())
+        first_plain = 0 if kind == "plain" else 3
+        assert np.abs(start[first_plain:]).min() > 0.1  # the plain drives start off zero
+        go = go_from_here(start, OFFSETS, 800)
+        move = rt.prepare_move(go)
+        device = rt.start_move(move, 0b111111)
+        worst = track_worst(robot, device, move)
+        assert device.status() == {n: STARTED | TERMINATED for n in rt.names}
+        rest = np.array(list(rt.terminate(device).values()))
+        assert np.abs(rest - np.array(go.vias[-1].positions)).max() < 0.004
+        # without feed-forward the drives' PID alone tracks: 0.06 rad / 10 mm
+        assert worst[[0, 1, 3, 4, 5]].max() < 0.06, worst
+        assert worst[2] < 0.01, worst
+        plain = [n for n in range(1, 7) if robot.arm.nodes[n - 1].od[0x1018][1].default
+                 == 0xABC]
+        assert plain == ([1, 2, 3, 4, 5, 6] if kind == "plain" else [4, 5, 6])
+        for n in plain:  # nothing manufacturer-specific, no torque offset went to them
+            assert robot.master.joints[n].layout.feed_forward == "off"
+        assert any("feed-forward off" in note for note in robot.master.notes)
+    assert_all_disabled(robot, wire)
+
+
+def test_segment_mode_on_a_plain_drive_is_refused_at_configuration(capsys):
+    assert main(["--config", str(CONFIGS / "robot_plain.yaml"), "--rack",
+                 str(CONFIGS / "stanford_arm_plain.yaml"), "--mode", "segments"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(
+        "hal-hil: joint j1_waist: the drive's EDS does not offer mode -1"), err
+    assert "0x2100" in err[0]
+
+
+def test_host_swing_time_deflects_streamed_targets_for_a_drive_without_tracks():
+    with EmbeddedRobot(CONFIGS / "robot_plain.yaml", CONFIGS / "stanford_arm_plain.yaml") \
+            as robot:
+        rt = MotionRuntime.running(robot.master)
+        boom = rt.drivers[2]
+        l1, w1 = robot.config.joints[2].limits[0], robot.config.joints[2].tracks[0]
+        assert boom.deflect(w1 + 0.01) == w1 + 0.01
+        assert l1 < boom.deflect(l1 - 0.05) < w1  # never at or past the limit
+        start = np.array(rt.positions())
+        # the boom asked to 0.005 m, inside its track [0, 0.02]: the host deflects it
+        go = go_from_here(start, [[0, 0, 0.005 - start[2], 0, 0, 0]], 800)
+        device = rt.start_move(rt.prepare_move(go), 0b111111)
+        rt.wait(device, 4.0)
+        rest = rt.terminate(device)["j3_boom"]
+        assert rest == pytest.approx(boom.deflect(0.005), abs=5e-4)
+        assert rest > 0.005 + 0.002

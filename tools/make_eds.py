@@ -1,9 +1,15 @@
-"""Generate ``configs/servo_drive.eds``, the object dictionary of the simulated CiA 402 drive.
+"""Generate the object dictionaries of the simulated CiA 402 drive, one per drive profile.
+
+* ``configs/servo_drive.eds``: the full profile (hal-hil's own drive): CiA 301 / CiA 402 objects
+  plus the manufacturer objects (segment tables, gains, warning tracks, brake, 0x2000-0x2FFF).
+* ``configs/plain_drive.eds``: the plain profile, a standard-only CiA 402 drive as another
+  vendor would build it: no manufacturer objects, no torque offset, PP and CSP only, its own
+  identity and default PDOs.
 
 The EDS is the single contract between the drive and any master: the node loads it for its own
 object dictionary, the host loads it for its SDO/PDO client. Writing it from this table keeps the
 hundreds of EDS lines consistent (sub-index counts, data types, defaults); a test checks that the
-committed file is what this script writes, so edit the table and run::
+committed files are what this script writes, so edit the table and run::
 
     python tools/make_eds.py
 
@@ -54,7 +60,66 @@ def group(index: int, name: str, kind: str, subs: dict[int, Var]) -> Obj:
     return Obj(index, name, kind, None, all_subs)
 
 
-def objects() -> list[Obj]:
+@dataclass(frozen=True)
+class Variant:
+    """What differs between the generated EDS files."""
+
+    file_name: str
+    description: str
+    vendor_name: str
+    product_name: str  # also 0x1008
+    vendor_id: int
+    product_code: int
+    serial_base: str  # 0x1018:04 = $NODEID + this
+    supported_modes: int  # 0x6502
+    # default PDOs: (COB-ID, transmission type, mapped entries) per PDO number
+    rpdos: tuple[tuple[str, str, tuple[str, ...]], ...]
+    tpdos: tuple[tuple[str, str, tuple[str, ...]], ...]
+    standard_only: bool  # drop the manufacturer objects and NOT_STANDARD_ONLY
+
+
+FULL = Variant(
+    file_name="servo_drive.eds",
+    description="hal-hil simulated CiA 402 servo drive (one joint per node)",
+    vendor_name="hal-hil", product_name="hal-hil servo drive",
+    vendor_id=0x00000A1A, product_code=0x00000402, serial_base="0x4C000000",
+    supported_modes=0x00010081,
+    rpdos=(("$NODEID+0x200", "0xFF", ("0x60400010", "0x60600008")),
+           ("$NODEID+0x300", "0x01", ("0x607A0020", "0x60B20010")),
+           ("$NODEID+0x80000400", "0xFF", ("0x23000010",)),
+           ("$NODEID+0x80000500", "0xFF", ())),
+    tpdos=(("$NODEID+0x180", "0x01", ("0x60410010", "0x60640020", "0x60610008")),
+           ("$NODEID+0x80000280", "0x01", ("0x606C0020", "0x60770010")),
+           ("$NODEID+0x80000380", "0x01",
+            ("0x23100008", "0x23110010", "0x23120010", "0x603F0010")),
+           ("$NODEID+0x80000480", "0xFF", ())),
+    standard_only=False,
+)
+
+PLAIN = Variant(
+    file_name="plain_drive.eds",
+    description="plain CiA 402 drive: standard objects only, profile position and CSP",
+    vendor_name="Plain Drives", product_name="plain CiA 402 drive",
+    vendor_id=0x00000ABC, product_code=0x00005020, serial_base="0x50200000",
+    supported_modes=0x00000081,
+    rpdos=(("$NODEID+0x200", "0xFF", ("0x60400010", "0x60600008")),
+           ("$NODEID+0x300", "0x01", ("0x607A0020",)),
+           ("$NODEID+0x80000400", "0xFF", ()),
+           ("$NODEID+0x80000500", "0xFF", ())),
+    tpdos=(("$NODEID+0x180", "0x01", ("0x60410010", "0x60640020", "0x60610008")),
+           ("$NODEID+0x80000280", "0x01", ("0x606C0020", "0x60770010")),
+           ("$NODEID+0x80000380", "0x01", ()),
+           ("$NODEID+0x80000480", "0xFF", ())),
+    standard_only=True,
+)
+
+VARIANTS = (FULL, PLAIN)
+
+# CiA 402 objects the plain drive does not have: torque offset, torque target (no torque modes)
+NOT_STANDARD_ONLY = (0x60B1, 0x60B2, 0x6071)
+
+
+def objects(variant: Variant = FULL) -> list[Obj]:
     objs: list[Obj] = []
     add = objs.append
     # ---- CiA 301 communication profile -------------------------------------------------------
@@ -66,7 +131,7 @@ def objects() -> list[Obj]:
     add(var(0x1005, "COB-ID SYNC", U32, "rw", "0x00000080"))
     add(var(0x1006, "Communication cycle period", U32, "rw", "0"))
     add(var(0x1007, "Synchronous window length", U32, "rw", "0"))
-    add(var(0x1008, "Manufacturer device name", VSTRING, "const", "hal-hil servo drive"))
+    add(var(0x1008, "Manufacturer device name", VSTRING, "const", variant.product_name))
     add(var(0x1009, "Manufacturer hardware version", VSTRING, "const", "sim-1"))
     add(var(0x100A, "Manufacturer software version", VSTRING, "const", "0.1.0"))
     add(var(0x1014, "COB-ID EMCY", U32, "rw", "$NODEID+0x80"))
@@ -76,21 +141,12 @@ def objects() -> list[Obj]:
                2: Var("Consumer heartbeat time 2", U32, "rw", "0")}))
     add(var(0x1017, "Producer heartbeat time", U16, "rw", "0"))
     add(group(0x1018, "Identity object", "record", {
-        1: Var("Vendor-ID", U32, "ro", "0x00000A1A"),
-        2: Var("Product code", U32, "ro", "0x00000402"),
+        1: Var("Vendor-ID", U32, "ro", f"0x{variant.vendor_id:08X}"),
+        2: Var("Product code", U32, "ro", f"0x{variant.product_code:08X}"),
         3: Var("Revision number", U32, "ro", "0x00010000"),
-        4: Var("Serial number", U32, "ro", "$NODEID+0x4C000000"),
+        4: Var("Serial number", U32, "ro", f"$NODEID+{variant.serial_base}"),
     }))
-    # Default PDOs: (COB-ID, transmission type, mapped entries) per PDO number.
-    rpdos = [("$NODEID+0x200", "0xFF", ["0x60400010", "0x60600008"]),
-             ("$NODEID+0x300", "0x01", ["0x607A0020", "0x60B20010"]),
-             ("$NODEID+0x80000400", "0xFF", ["0x23000010"]),
-             ("$NODEID+0x80000500", "0xFF", [])]
-    tpdos = [("$NODEID+0x180", "0x01", ["0x60410010", "0x60640020", "0x60610008"]),
-             ("$NODEID+0x80000280", "0x01", ["0x606C0020", "0x60770010"]),
-             ("$NODEID+0x80000380", "0x01",
-              ["0x23100008", "0x23110010", "0x23120010", "0x603F0010"]),
-             ("$NODEID+0x80000480", "0xFF", [])]
+    rpdos, tpdos = variant.rpdos, variant.tpdos
     for kind, comm_base, defaults in (("RPDO", 0x1400, rpdos), ("TPDO", 0x1800, tpdos)):
         for n, (cob, ttype, _) in enumerate(defaults):
             subs = {1: Var(f"COB-ID used by {kind}", U32, "rw", cob),
@@ -193,7 +249,10 @@ def objects() -> list[Obj]:
         1: Var("Physical outputs (bit 0 = set brake)", U32, "ro", "1", pdo=True),
         2: Var("Bit mask", U32, "ro", "0x00000001"),
     }))
-    add(var(0x6502, "Supported drive modes", U32, "ro", "0x00010081"))
+    add(var(0x6502, "Supported drive modes", U32, "ro", f"0x{variant.supported_modes:08X}"))
+    if variant.standard_only:
+        objs = [o for o in objs
+                if not 0x2000 <= o.index < 0x6000 and o.index not in NOT_STANDARD_ONLY]
     return sorted(objs, key=lambda o: o.index)
 
 
@@ -210,22 +269,22 @@ def _var_lines(v: Var, object_type: str = "0x7") -> list[str]:
     return lines
 
 
-def render() -> str:
-    objs = objects()
+def render(variant: Variant = FULL) -> str:
+    objs = objects(variant)
     out = [
         "[FileInfo]",
-        "FileName=servo_drive.eds",
+        f"FileName={variant.file_name}",
         "FileVersion=1",
         "FileRevision=1",
         "EDSVersion=4.0",
-        "Description=hal-hil simulated CiA 402 servo drive (one joint per node)",
+        f"Description={variant.description}",
         "CreatedBy=tools/make_eds.py",
         "",
         "[DeviceInfo]",
-        "VendorName=hal-hil",
-        "VendorNumber=0x00000A1A",
-        "ProductName=hal-hil servo drive",
-        "ProductNumber=0x00000402",
+        f"VendorName={variant.vendor_name}",
+        f"VendorNumber=0x{variant.vendor_id:08X}",
+        f"ProductName={variant.product_name}",
+        f"ProductNumber=0x{variant.product_code:08X}",
         "RevisionNumber=0x00010000",
         "BaudRate_125=1",
         "BaudRate_250=1",
@@ -281,9 +340,11 @@ def render() -> str:
 
 
 def main() -> int:
-    target = Path(__file__).resolve().parent.parent / "configs" / "servo_drive.eds"
-    target.write_text(render())
-    print(f"wrote {target}")
+    configs = Path(__file__).resolve().parent.parent / "configs"
+    for variant in VARIANTS:
+        target = configs / variant.file_name
+        target.write_text(render(variant))
+        print(f"wrote {target}")
     return 0
 
 
