@@ -28,7 +28,7 @@ PDO_TYPES = {0x01: ("?", 8), 0x02: ("b", 8), 0x03: ("h", 16), 0x04: ("i", 32), 0
 STATUSWORD, POSITION_ACTUAL, MODE_DISPLAY = 0x6041, 0x6064, 0x6061
 CONTROLWORD, MODE_OF_OPERATION, TARGET_POSITION = 0x6040, 0x6060, 0x607A
 TORQUE_OFFSET, VELOCITY_OFFSET = 0x60B2, 0x60B1
-VELOCITY_ACTUAL, TORQUE_ACTUAL, FOLLOWING_ERROR = 0x606C, 0x6077, 0x60F4
+VELOCITY_ACTUAL, TORQUE_ACTUAL, FOLLOWING_ERROR = 0x606C, 0x6077, 0x60F4  # for profiles
 ERROR_CODE = 0x603F
 SEGMENT_CONTROL, JOINT_STATUS, SEGMENT_INDEX, THEN_TAG = 0x2300, 0x2310, 0x2311, 0x2312
 
@@ -191,10 +191,6 @@ def _pdo(name: str, node_id: int, entries: list[ObjectRef], caps: Capabilities,
     return Pdo(name, comm, mapping, base + node_id, ttype, tuple(entries), struct.Struct(fmt))
 
 
-def _fits(entries: list[ObjectRef], caps: Capabilities) -> int:
-    return sum(PDO_TYPES[caps.types[(e.index, e.sub)]][1] for e in entries)
-
-
 def pdo_layout(caps: Capabilities, profile: DriveProfile, node_id: int, joint: str,
                mode: int) -> PdoLayout:
     """The PDOs for one joint: the defaults below, each replaced by the profile's ``pdo`` entry
@@ -205,8 +201,9 @@ def pdo_layout(caps: Capabilities, profile: DriveProfile, node_id: int, joint: s
       offset 0x60B2, else velocity offset 0x60B1, where mappable (``feed_forward`` chooses);
     * rpdo3 (event, segment mode only): segment control 0x2300;
     * tpdo1 (every SYNC): statusword 0x6041, position actual 0x6064, mode display 0x6061;
-    * tpdo2 (every SYNC): as many of velocity 0x606C, torque 0x6077 and following error 0x60F4
-      as the drive has mappable and 64 bits hold, in that order (none: tpdo2 is disabled);
+    * tpdo2 (every SYNC) only where the profile asks for it, e.g. velocity 0x606C and torque
+      0x6077 (decoded into the link's ``values``): by default the bus carries one TPDO per
+      drive and SYNC (a second one per drive starved hal-sim on the vcan tier's one CPU);
     * tpdo3 (every SYNC, segment mode only): joint status, segment, THEN tag, error code.
     """
     def mappable(index: int) -> bool:
@@ -230,12 +227,6 @@ def pdo_layout(caps: Capabilities, profile: DriveProfile, node_id: int, joint: s
         "tpdo1": [ObjectRef(STATUSWORD), ObjectRef(POSITION_ACTUAL)]
         + ([ObjectRef(MODE_DISPLAY)] if mappable(MODE_DISPLAY) else []),
     }
-    extra: list[ObjectRef] = []
-    for index in (VELOCITY_ACTUAL, TORQUE_ACTUAL, FOLLOWING_ERROR):
-        if mappable(index) and _fits([*extra, ObjectRef(index)], caps) <= 64:
-            extra.append(ObjectRef(index))
-    if extra:
-        default["tpdo2"] = extra
     if mode == Mode.SEGMENT_TABLES:
         default["rpdo3"] = [ObjectRef(SEGMENT_CONTROL)]
         default["tpdo3"] = [ObjectRef(JOINT_STATUS), ObjectRef(SEGMENT_INDEX),

@@ -238,3 +238,20 @@ def test_host_swing_time_deflects_streamed_targets_for_a_drive_without_tracks():
         rest = rt.terminate(device)["j3_boom"]
         assert rest == pytest.approx(boom.deflect(0.005), abs=5e-4)
         assert rest > 0.005 + 0.002
+
+
+def test_a_profile_can_map_more_feedback_and_the_host_decodes_it(tmp_path):
+    text = (CONFIGS / "robot.yaml").read_text().replace(
+        "mode: csp, drive: *sim}\n  - {name: j2",
+        "mode: csp,\n     drive: {pdo: {tpdo2: ['0x606C', '0x6077']}}}\n  - {name: j2", 1)
+    with EmbeddedRobot(copy_configs(tmp_path, text)) as robot:
+        rt = MotionRuntime.running(robot.master)
+        device = rt.start_move(rt.prepare_move(go_from_here(rt.positions(), OFFSETS, 600)),
+                               0b111111)
+        robot.clock.sleep(0.5)
+        link = robot.master.joints[1]
+        assert link.layout.tpdos["tpdo2"].cob_id == 0x281
+        velocity = link.value(0x606C) / link.cfg.counts_per_unit
+        assert velocity == pytest.approx(link.estimator.jcb.velocity, rel=0.2, abs=0.02)
+        assert link.value(0x6077) != 0
+        rt.wait(device, 4.0)
