@@ -20,6 +20,7 @@ import argparse
 import logging
 import signal
 import sys
+import threading
 from dataclasses import replace
 from pathlib import Path
 
@@ -102,8 +103,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _in_main_thread() -> bool:
-    import threading
-
     return threading.current_thread() is threading.main_thread()
 
 

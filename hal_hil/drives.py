@@ -28,14 +28,12 @@ PDO_TYPES = {0x01: ("?", 8), 0x02: ("b", 8), 0x03: ("h", 16), 0x04: ("i", 32), 0
 STATUSWORD, POSITION_ACTUAL, MODE_DISPLAY = 0x6041, 0x6064, 0x6061
 CONTROLWORD, MODE_OF_OPERATION, TARGET_POSITION = 0x6040, 0x6060, 0x607A
 TORQUE_OFFSET, VELOCITY_OFFSET = 0x60B2, 0x60B1
-VELOCITY_ACTUAL, TORQUE_ACTUAL, FOLLOWING_ERROR = 0x606C, 0x6077, 0x60F4  # for profiles
 ERROR_CODE = 0x603F
 SEGMENT_CONTROL, JOINT_STATUS, SEGMENT_INDEX, THEN_TAG = 0x2300, 0x2310, 0x2311, 0x2312
 
-# This project's manufacturer objects (docs/protocol.md): index -> (data type, kind)
-SEGMENT_OBJECTS = {0x2100: (0x0F, "var"), 0x2101: (0x06, "var"), 0x2200: (0x0F, "var"),
-                   0x2300: (0x06, "var"), 0x2310: (0x05, "var"), 0x2311: (0x06, "var"),
-                   0x2312: (0x06, "var")}
+# This project's segment-table objects (docs/protocol.md), each a VAR: index -> data type
+SEGMENT_OBJECTS = {0x2100: 0x0F, 0x2101: 0x06, 0x2200: 0x0F, 0x2300: 0x06, 0x2310: 0x05,
+                   0x2311: 0x06, 0x2312: 0x06}
 WARNING_TRACKS = 0x2500  # record, sub 1..4 = L1, W1, W2, L2 (REAL32, SI units)
 
 FEED_FORWARD_KINDS = ("auto", "torque", "velocity", "off")
@@ -120,7 +118,7 @@ def capabilities(od: canopen.ObjectDictionary) -> Capabilities:
     if 0x6502 in od and od[0x6502].default is not None:
         modes |= modes_supported(int(od[0x6502].default))
     segs = all(isinstance(od.get(i), ODVariable) and od[i].data_type == t
-               for i, (t, _) in SEGMENT_OBJECTS.items())
+               for i, t in SEGMENT_OBJECTS.items())
     if segs:
         modes.add(Mode.SEGMENT_TABLES)
     tracks = isinstance(od.get(WARNING_TRACKS), ODRecord) and all(

@@ -15,7 +15,6 @@ termination in TPDO3.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 from hal_hil import cia402
@@ -69,12 +68,17 @@ class JointDriver(Protocol):
         """For error messages: where the joint is against what it awaits."""
 
 
-@dataclass
-class _Run:
-    """Status bits and start SYNC of one joint's part in a device (shared by both drivers)."""
+class _JointMove:
+    """What both drivers share (not behaviour of either): the master and link, the seed's
+    status bits and start SYNC of this joint's part in a device, and stopping it."""
 
-    status: int = 0
-    k0: int | None = None
+    mode: int
+
+    def __init__(self, master: Master, link: JointLink) -> None:
+        self.master, self.link = master, link
+        self.status = 0
+        self.k0: int | None = None
+        self.loc: list[LocationSegment] = []
 
     def begin(self, k0: int) -> None:
         self.k0, self.status = k0, STARTED | RUNNING
@@ -86,28 +90,22 @@ class _Run:
     def running(self) -> bool:
         return bool(self.status & RUNNING)
 
+    def stop(self) -> None:
+        self.end(STOPPED)
+        self.master.controlword(self.link.cfg.node_id, cia402.QUICK_STOP)
 
-class CspDriver:
+
+class CspDriver(_JointMove):
     mode = cia402.Mode.CSP
 
     def __init__(self, master: Master, link: JointLink) -> None:
-        self.master, self.link = master, link
-        self.run = _Run()
-        self.loc: list[LocationSegment] = []
+        super().__init__(master, link)
         self.end_time = 0.0
         self.goal = 0.0
         jc = link.cfg
         self._host_tracks = None if link.drive_tracks else (jc.limits[0], *jc.tracks,
                                                             jc.limits[1])
         self.feed_forward = link.layout.feed_forward  # torque | velocity | off
-
-    @property
-    def status(self) -> int:
-        return self.run.status
-
-    @status.setter
-    def status(self, bits: int) -> None:
-        self.run.status = bits
 
     def deflect(self, p: float) -> float:
         """The set point the joint is sent: the seed's swing-time formula on the host when the
@@ -119,7 +117,7 @@ class CspDriver:
         self.loc = loc
         self.end_time = sum(s.duration_ms for s in loc) * 1e-3
         self.goal = self.link.expected_rest(plan_at(loc, self.end_time)[0])
-        self.run = _Run()
+        self.status, self.k0 = 0, None
 
     def hold(self, gravity: float) -> None:
         ff = gravity if self.feed_forward == "torque" else 0.0
@@ -127,11 +125,11 @@ class CspDriver:
 
     def start(self, k0: int) -> None:
         self.link.in_position.reset()
-        self.run.begin(k0)
+        self.begin(k0)
 
     def time_at(self, k: int) -> float | None:
-        k0 = self.run.k0
-        if k0 is None or k + 1 < k0 or not self.run.running:
+        k0 = self.k0
+        if k0 is None or k + 1 < k0 or not self.running:
             return None
         return (k + 1 - k0) * self.master.cfg.sync_period_us * 1e-6
 
@@ -145,15 +143,11 @@ class CspDriver:
         self.master.target(self.link.cfg.node_id, self.deflect(p), ff)
 
     def update(self, k: int) -> None:
-        if self.run.k0 is None or not self.run.running:
+        if self.k0 is None or not self.running:
             return
-        t = (k - self.run.k0) * self.master.cfg.sync_period_us * 1e-6
+        t = (k - self.k0) * self.master.cfg.sync_period_us * 1e-6
         if t > self.end_time and self.link.in_position.feed(t, self.link.position, self.goal):
-            self.run.end(TERMINATED)
-
-    def stop(self) -> None:
-        self.run.end(STOPPED)
-        self.master.controlword(self.link.cfg.node_id, cia402.QUICK_STOP)
+            self.end(TERMINATED)
 
     def progress(self) -> str:
         w = self.link.in_position
@@ -161,25 +155,12 @@ class CspDriver:
                 f" for {w.hold_s * 1e3:g} ms)")
 
 
-class SegmentDriver:
+class SegmentDriver(_JointMove):
     mode = cia402.Mode.SEGMENT_TABLES
-
-    def __init__(self, master: Master, link: JointLink) -> None:
-        self.master, self.link = master, link
-        self.run = _Run()
-        self.loc: list[LocationSegment] = []
-
-    @property
-    def status(self) -> int:
-        return self.run.status
-
-    @status.setter
-    def status(self, bits: int) -> None:
-        self.run.status = bits
 
     def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
         self.loc = loc
-        self.run = _Run()
+        self.status, self.k0 = 0, None
         m, link = self.master, self.link
         m.download_block(link, LOCATION_TABLE_INDEX, 0, encode_location(loc))
         if ine is not None:
@@ -194,7 +175,7 @@ class SegmentDriver:
         position it has at transition 4, with the gravity load of its own model."""
 
     def start(self, k0: int) -> None:
-        self.run.begin(k0)
+        self.begin(k0)
 
     def time_at(self, k: int) -> float | None:
         return None  # the drive follows its own tables
@@ -202,18 +183,14 @@ class SegmentDriver:
     def on_sync(self, k: int, torque: float | None) -> None:
         """Arm the table right after SYNC k0 - 1: the drive starts it at SYNC k0, together
         with every other joint of the device."""
-        if self.run.k0 is not None and k + 1 == self.run.k0:
+        if self.k0 is not None and k + 1 == self.k0:
             self.master.arm_segments(self.link.cfg.node_id)
 
     def update(self, k: int) -> None:
         js = self.link.joint_status
         ended = js & (TERMINATED | ERROR | STOPPED)
-        if self.run.running and js & STARTED and ended:  # (settling ends the move)
-            self.run.end(ended)
-
-    def stop(self) -> None:
-        self.run.end(STOPPED)
-        self.master.controlword(self.link.cfg.node_id, cia402.QUICK_STOP)
+        if self.running and js & STARTED and ended:  # (settling ends the move)
+            self.end(ended)
 
     def progress(self) -> str:
         lk = self.link

@@ -67,7 +67,6 @@ class JointLink:
     values: dict[int, int | float] = field(default_factory=dict)  # last TPDO value per index
     nmt_state: int | None = None
     last_heartbeat: float | None = None
-    last_tpdo: float | None = None
     error_code: int = 0
     error_register: int = 0
     lost: bool = False
@@ -85,7 +84,6 @@ class JointLink:
         self._rpdo1_has_mode = len(rpdo1.entries) > 1
         self._rpdo2 = self.layout.rpdos["rpdo2"].codec
         self._ff = self.layout.feed_forward
-        self._ff_scale = 1.0
         self.drive_tracks = self.caps.warning_tracks and self.cfg.drive.warning_tracks != "host"
         prof = self.cfg.drive
         self.in_position = WindowWatch(prof.position_window or 0.0,
@@ -136,7 +134,6 @@ class JointLink:
         if POSITION_ACTUAL in values:
             jcb = self.estimator.update(self.position)
             jcb.drive = cia402.mode_name(self.mode_display)
-            self.last_tpdo = jcb.samples * self.period_s
         if SEGMENT_INDEX in values:
             self.estimator.jcb.traj = self.segment
 
@@ -167,7 +164,8 @@ class JointLink:
         prev = self.previous_position
         return prev is not None and abs(self.position - prev) <= self.in_position.window
 
-    def silent(self, now: float) -> bool:
+    def silent(self) -> bool:
+        """Lost, or refused its re-configuration: nothing more will be heard from it."""
         return self.lost or self.failed is not None
 
     def expected_rest(self, p: float) -> float:

@@ -386,7 +386,7 @@ class Master:
                         logger.error("%s: cannot send controlword: %s", self._who(lk), exc)
 
         def quiet(lk: JointLink) -> bool:
-            return not lk.powered or lk.at_standstill() or lk.silent(clock.now())
+            return not lk.powered or lk.at_standstill() or lk.silent()
 
         send_all(cia402.QUICK_STOP)
         # then disable voltage whatever came of it: the drive ramps down per 0x605C itself
@@ -398,14 +398,14 @@ class Master:
             lk.commanded = False
 
         def off(lk: JointLink) -> bool:
-            return lk.disabled_seen() or lk.silent(clock.now())
+            return lk.disabled_seen() or lk.silent()
 
         with contextlib.suppress(HostTimeoutError):
             clock.wait_until(lambda: all(off(lk) for lk in links), timeout_s,
                              "every drive's power stage off")
         problems = []
         for lk in links:
-            if lk.silent(clock.now()) and not lk.disabled_seen():
+            if lk.silent() and not lk.disabled_seen():
                 problems.append(f"{self._who(lk)} not answering (last seen "
                                 f"{cia402.describe(lk.statusword)})")
             elif not lk.disabled_seen():

@@ -309,7 +309,7 @@ class MotionRuntime:
         m = self.master
         for d in device.drivers:
             m.controlword(d.link.cfg.node_id, cia402.SWITCH_ON, d.mode)
-        m.clock.wait_until(lambda: all(d.link.power_off_seen() or d.link.silent(0)
+        m.clock.wait_until(lambda: all(d.link.power_off_seen() or d.link.silent()
                                        for d in device.drivers), timeout_s,
                            "the brakes to close")
         rest = {}

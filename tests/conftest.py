@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import canopen
 import pytest
 
-from firmware_model import ServoNode
+from firmware_model import FULL_PROFILE, DriveProfile, ServoNode
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
 
@@ -48,11 +48,13 @@ class Rig:
         return err.value.code
 
 
-def make_rig(gravity: float = 0.0, node_id: int = NODE_ID, **joint_kw) -> Rig:
+def make_rig(gravity: float = 0.0, node_id: int = NODE_ID, *,
+             profile: DriveProfile = FULL_PROFILE, **joint_kw) -> Rig:
+    """A drive of ``profile`` on a rigid joint, and a master that loads the profile's EDS."""
     joint = RigidJoint(gravity_torque=gravity, **joint_kw)
-    node = ServoNode(node_id, joint)
+    node = ServoNode(node_id, joint, profile=profile)
     link = VirtualLink([node], joint.step)
-    master = link.add_master(node_id)
+    master = link.add_master(node_id, profile.eds)
     link.power_on()
     link.run(ticks=1)
     return Rig(node, joint, link, master)

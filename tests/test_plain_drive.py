@@ -20,6 +20,7 @@ from sim_bridge.config import ConfigError, load_rack_config
 from sim_bridge.embedded import EmbeddedArm
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
+from tests import conftest
 from tests.conftest import NODE_ID, Rig
 
 ROOT = PLAIN_EDS.parent
@@ -31,14 +32,8 @@ SDO_RX = 0x600 + NODE_ID
 
 
 def make_rig(profile: DriveProfile = PLAIN_PROFILE, **joint_kw) -> Rig:
-    """conftest's rig with a node of the given profile and a master loading its EDS."""
-    joint = RigidJoint(**joint_kw)
-    node = ServoNode(NODE_ID, joint, profile=profile)
-    link = VirtualLink([node], joint.step)
-    master = link.add_master(NODE_ID, profile.eds)
-    link.power_on()
-    link.run(ticks=1)
-    return Rig(node, joint, link, master)
+    """conftest's rig, with a plain node by default."""
+    return conftest.make_rig(profile=profile, **joint_kw)
 
 
 @pytest.fixture

@@ -16,13 +16,9 @@ from pathlib import Path
 import pytest
 
 from hal_hil import cia402
-from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
+from tests.vcan.test_hal_sim_on_vcan import HOST_KNOWN_OPEN, LINE, _vcan_up
 
-pytestmark = [pytest.mark.vcan, pytest.mark.skipif(
-    not os.environ.get("HAL_HIL_VCAN_HOST"),
-    reason="known open (issue 7 note): the host in real time on the guest's one CPU loses "
-           "drives' heartbeats and controlwords since the drive-seam rewrite; "
-           "HAL_HIL_VCAN_HOST=1 runs it")]
+pytestmark = [pytest.mark.vcan, HOST_KNOWN_OPEN]
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
