@@ -3,7 +3,11 @@
 The master and the drivers never sleep or read a clock themselves; they ask a ``Clock`` to call
 them periodically and to wait until a condition holds. In virtual time (the embedded default)
 waiting runs the bus's clock forward, so a whole program runs as fast as the code and gives the
-same frames every time; in real time the same calls become a timer thread and polling.
+same frames every time; in real time the same calls become a timer thread, and a wait sleeps
+on a condition that the master signals (``changed``) whenever what it knows has moved on: after
+each SYNC and once every drive's TPDOs for it are in, on heartbeats and EMCY. A waiter is woken
+by the frame it waits for, not by a poll: on a machine where a system call is dear (User-Mode
+Linux, one CPU for host, drives and candump) a 1 ms poll cost a tenth of the CPU.
 """
 
 from __future__ import annotations
@@ -29,6 +33,9 @@ class Clock(Protocol):
                    spin_s: float | None = None) -> Callable[[], None]: ...
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None: ...
+
+    def changed(self) -> None:
+        """What a waiter's predicate reads may have changed: look again."""
 
     def sleep(self, seconds: float) -> None: ...
 
@@ -66,6 +73,9 @@ class VirtualClock:
                         period_s: float) -> Callable[[], None] | None:
         return None  # the channel's timers are exact already
 
+    def changed(self) -> None:
+        """Nothing to wake: waiting here runs the channel, which evaluates after each step."""
+
     def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = self.wire.now_ns + round(timeout_s * 1e9)
         while not pred():
@@ -79,8 +89,14 @@ class WallClock:
     to within ``spin_s`` of each, then spinning), so periods do not drift or accumulate
     jitter the way a plain sleep loop's do."""
 
-    def __init__(self, spin_s: float = 0.0003) -> None:
+    def __init__(self, spin_s: float = 0.0003, recheck_s: float = 0.02) -> None:
         self.spin_s = spin_s
+        self.recheck_s = recheck_s  # a waiter looks again this often even if not woken
+        self._changed = threading.Condition()
+
+    def changed(self) -> None:
+        with self._changed:
+            self._changed.notify_all()
 
     def now(self) -> float:
         return time.monotonic()
@@ -134,8 +150,11 @@ class WallClock:
         return cancel
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float, what: str) -> None:
+        """Sleeps until ``changed`` (or ``recheck_s``, for predicates on time alone)."""
         deadline = time.monotonic() + timeout_s
-        while not pred():
-            if time.monotonic() >= deadline:
-                raise HostTimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
-            time.sleep(0.001)
+        with self._changed:
+            while not pred():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise HostTimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+                self._changed.wait(min(left, self.recheck_s))

@@ -1,21 +1,22 @@
 """Joint state estimation: the seed's joint control block, kept by a Kalman filter per joint.
 
 The drives report encoder positions in their TPDOs at the SYNC rate. For each joint a
-constant-acceleration Kalman filter (filterpy) over (position, velocity, acceleration) turns
-those quantised samples into THETA and a velocity without differentiating noise; measurement
-noise about one encoder count (quantisation plus the servo's dither), process noise a white
-jerk. After termination the
-filter's position once the joint is at rest is the **resting point** the seed asks the host to
-determine.
+constant-acceleration Kalman filter over (position, velocity, acceleration) turns those
+quantised samples into THETA and a velocity without differentiating noise; measurement noise
+about one encoder count (quantisation plus the servo's dither), process noise a white jerk
+(filterpy's ``Q_discrete_white_noise``). After termination the filter's position once the joint
+is at rest is the **resting point** the seed asks the host to determine.
+
+The filter runs on every TPDO of every joint, on the bus's receive thread, so it is written out
+for its one shape (three states, one scalar measurement) in plain floats: filterpy's general
+``KalmanFilter`` did the same sums in about 120 us a sample (numpy's small-array overhead),
+several per cent of a CPU at six joints and 100 Hz before any other work; this takes a tenth
+of that. ``tests/test_estimation.py`` checks it against filterpy sample by sample.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-
-import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 
 @dataclass
@@ -45,29 +46,51 @@ class JointEstimator:
             raise ValueError("period and counts per unit must be positive")
         self.jcb = JointControlBlock(name)
         self.rest_velocity = rest_velocity
-        kf = KalmanFilter(dim_x=3, dim_z=1)
-        dt = period_s
-        kf.F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-        kf.H = np.array([[1.0, 0.0, 0.0]])
+        self.dt = dt = period_s
         quantum = 1.0 / counts_per_unit
         # one count of noise: quantisation (q^2/12) plus the servo's own dither about a count
-        kf.R = np.array([[max(quantum * quantum, 1e-18)]])
-        kf.Q = Q_discrete_white_noise(dim=3, dt=dt, var=jerk_std ** 2)
-        kf.P = np.diag([1e-6, 1.0, 100.0])
-        self.kf = kf
+        self.r = max(quantum * quantum, 1e-18)
+        v = jerk_std ** 2  # white jerk: filterpy's Q_discrete_white_noise(dim=3, dt, var)
+        self.q = ((0.25 * dt ** 4 * v, 0.5 * dt ** 3 * v, 0.5 * dt * dt * v),
+                  (0.5 * dt ** 3 * v, dt * dt * v, dt * v),
+                  (0.5 * dt * dt * v, dt * v, v))
+        self.x = [0.0, 0.0, 0.0]
+        self.p = [[1e-6, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 100.0]]
         self._started = False
+
+    def _predict(self) -> None:
+        """x = F x, P = F P F' + Q, F the constant-acceleration transition."""
+        dt, h = self.dt, 0.5 * self.dt * self.dt
+        x, p, q = self.x, self.p, self.q
+        x[0], x[1] = x[0] + dt * x[1] + h * x[2], x[1] + dt * x[2]
+        fp = ([p[0][j] + dt * p[1][j] + h * p[2][j] for j in range(3)],
+              [p[1][j] + dt * p[2][j] for j in range(3)],
+              p[2])
+        self.p = [[f0 + dt * f1 + h * f2 + qi[0], f1 + dt * f2 + qi[1], f2 + qi[2]]
+                  for (f0, f1, f2), qi in zip(fp, q, strict=True)]
+
+    def _correct(self, z: float) -> None:
+        """A measurement of the position alone (H = [1 0 0]), in filterpy's Joseph form."""
+        x, p = self.x, self.p
+        s = p[0][0] + self.r
+        p0 = (p[0][0], p[1][0], p[2][0])
+        k = [c / s for c in p0]
+        y = z - x[0]
+        for i in range(3):
+            x[i] += k[i] * y
+        self.p = [[p[i][j] - k[i] * p0[j] - p0[i] * k[j] + s * k[i] * k[j] for j in range(3)]
+                  for i in range(3)]
 
     def update(self, position: float) -> JointControlBlock:
         """One TPDO sample of the joint's position (SI units)."""
-        kf = self.kf
         if not self._started:
-            kf.x = np.array([position, 0.0, 0.0])
+            self.x = [float(position), 0.0, 0.0]
             self._started = True
         else:
-            kf.predict()
-            kf.update(np.array([position]))
+            self._predict()
+            self._correct(float(position))
         j = self.jcb
-        j.theta, j.velocity, j.acceleration = (float(v) for v in kf.x)
+        j.theta, j.velocity, j.acceleration = self.x
         j.samples += 1
         return j
 

@@ -91,8 +91,11 @@ class _JointMove:
         return bool(self.status & RUNNING)
 
     def stop(self) -> None:
+        """Quick stop, to a drive the host may have enabled (never after the master's own
+        stop has disabled it: the last controlword a stopped drive saw stays disable voltage)."""
         self.end(STOPPED)
-        self.master.controlword(self.link.cfg.node_id, cia402.QUICK_STOP)
+        if self.link.commanded:
+            self.master.controlword(self.link.cfg.node_id, cia402.QUICK_STOP)
 
 
 class CspDriver(_JointMove):

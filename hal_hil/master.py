@@ -85,10 +85,12 @@ class Master:
         # called after SYNC k went out, to send what the drives latch at SYNC k + 1
         self.on_sync: list[Callable[[int], None]] = []
         self.sync_count = 0
+        self._tpdos_since_sync = 0  # TPDOs received since the last SYNC (a full round wakes)
         self._cancels: list[Callable[[], None]] = []
         self._kernel_sync = False
         self._booted: set[int] = set()
         self.running = False
+        self.stopping = False  # stop_drives has begun: the devices' callbacks are off
         self.closed = False
         self.was_enabled = False  # a controlword that may enable a drive has gone out
 
@@ -119,9 +121,11 @@ class Master:
         if len(data) != 1:
             return
         link = self.joints[can_id - 0x700]
+        news = link.nmt_state != data[0] or link.lost  # a steady heartbeat wakes no one
         link.nmt_state = data[0]
         link.last_heartbeat = self.clock.now()
         if data[0] == 0x00:  # boot-up
+            news = True
             self._booted.add(link.cfg.node_id)
             if self.running and not link.rebooted:
                 link.rebooted = True
@@ -130,6 +134,8 @@ class Master:
                 self._mark_lost(link)
         elif link.lost and not link.rebooted and link.failed is None:
             link.lost = False  # heard again
+        if news:
+            self.clock.changed()
 
     def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if len(data) != 8:
@@ -138,20 +144,25 @@ class Master:
         code, reg = struct.unpack_from("<HB", data)
         link.error_code, link.error_register = code, reg
         link.emcy_log.append(code)
-        if code and self.on_emcy is not None:
+        if code and self.on_emcy is not None and not self.stopping:
             self.on_emcy(link, code)
+        self.clock.changed()
 
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         link, pdo = self._tpdo[can_id]
         values = pdo.decode(bytes(data))
         if values is not None:
             link.received(pdo, values)
+        self._tpdos_since_sync += 1
+        if self._tpdos_since_sync == len(self._tpdo):  # every drive has reported this SYNC
+            self.clock.changed()
 
     def _mark_lost(self, link: JointLink) -> None:
         if not link.lost:
             link.lost = True
-            if self.on_lost is not None:
+            if self.on_lost is not None and not self.stopping:
                 self.on_lost(link)
+            self.clock.changed()
 
     def _watch_heartbeats(self) -> None:
         if not self.running or not self.cfg.node_timeout_ms:
@@ -175,8 +186,9 @@ class Master:
     def controlword(self, node_id: int, cw: int, mode: int | None = None) -> None:
         """RPDO1: controlword (and mode of operation where mapped); event-driven."""
         link = self.joints[node_id]
-        if cw != cia402.DISABLE_VOLTAGE:
+        if cw not in (cia402.DISABLE_VOLTAGE, cia402.QUICK_STOP):
             link.commanded = self.was_enabled = True
+            self.stopping = False  # a new enable: the devices' callbacks are on again
         if mode is None:
             mode = MODES[link.cfg.mode]
         self.send(link.layout.rpdos["rpdo1"].cob_id, link.encode_rpdo1(cw, mode))
@@ -198,8 +210,10 @@ class Master:
 
     def _after_sync(self) -> None:
         self.sync_count += 1
+        self._tpdos_since_sync = 0
         for fn in self.on_sync:
             fn(self.sync_count)
+        self.clock.changed()
 
     def _on_own_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         """SYNC produced by the kernel's broadcast manager, seen on our socket."""
@@ -375,6 +389,10 @@ class Master:
         links = [lk for lk in self.joints.values() if lk.commanded]
         if not links or self.closed:
             return []
+        # from here on the drives are the master's to stop: what they report while they do
+        # (a SYNC-loss EMCY once SYNC ends, a lost heartbeat) is logged, and no device reacts
+        # to it with controlwords of its own after the last disable voltage
+        self.stopping = True
         clock = self.clock
 
         def send_all(cw: int) -> None:

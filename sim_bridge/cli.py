@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                 wire.run_until(round((time.monotonic() - t0) * 1e9))
                 time.sleep(period_s)
                 continue
-            msg = bus.recv(timeout=period_s)
+            msg = bus.recv(timeout=max(0.0, (rack.next_poll_us() - wall_us()) * 1e-6))
             if msg is not None:
                 rack.on_message(msg)
             else:

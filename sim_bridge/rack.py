@@ -219,12 +219,16 @@ class Rack:
         if ch is None or self._free_run_armed:
             return
         self._free_run_armed = True
+        ch.call_at(self.next_poll_us() * 1000, self._free_run_tick)
+
+    def next_poll_us(self) -> int:
+        """When ``poll`` next has work (rack time, us): the next servo tick while free-running,
+        else the moment SYNC counts as lost. A receive loop sleeps until then unless a frame
+        comes: polling every servo period while SYNC-locked only burns system calls."""
         if self.last_sync_us is None or self.free_running:
-            ch.call_at((self.time_us + self.servo_us) * 1000, self._free_run_tick)
-        else:
-            period = self.expected_sync_period_us()
-            deadline = self.last_sync_us + round(period * self.config.sync_timeout_periods)
-            ch.call_at((deadline + 1) * 1000, self._free_run_tick)
+            return self.time_us + self.servo_us
+        period = self.expected_sync_period_us()
+        return self.last_sync_us + round(period * self.config.sync_timeout_periods) + 1
 
     def _free_run_tick(self) -> None:
         self._free_run_armed = False

@@ -22,12 +22,6 @@ from firmware_model import DEFAULT_EDS
 
 pytestmark = pytest.mark.vcan
 ROOT = Path(__file__).resolve().parents[2]
-# the host's tests of this tier (test_host_on_vcan.py, test_host_cli_on_vcan.py)
-HOST_KNOWN_OPEN = pytest.mark.skipif(
-    not os.environ.get("HAL_HIL_VCAN_HOST"),
-    reason="known open (issue 7 note): the host in real time on the guest's one CPU loses "
-           "drives' heartbeats and controlwords since the drive-seam rewrite; "
-           "HAL_HIL_VCAN_HOST=1 runs it")
 LINE = re.compile(r"^\(\d{10}\.\d{6}\) vcan0 [0-9A-F]{3}#[0-9A-F]*$")
 
 

@@ -16,9 +16,9 @@ from pathlib import Path
 import pytest
 
 from hal_hil import cia402
-from tests.vcan.test_hal_sim_on_vcan import HOST_KNOWN_OPEN, LINE, _vcan_up
+from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
 
-pytestmark = [pytest.mark.vcan, HOST_KNOWN_OPEN]
+pytestmark = pytest.mark.vcan
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 

@@ -19,9 +19,9 @@ from hal_hil.config import load_robot_config
 from hal_hil.master import Master
 from hal_hil.motion import STARTED, TERMINATED, MotionRuntime
 from hal_hil.trajectory import GoTable, Via
-from tests.vcan.test_hal_sim_on_vcan import HOST_KNOWN_OPEN, LINE, _vcan_up
+from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
 
-pytestmark = [pytest.mark.vcan, HOST_KNOWN_OPEN]
+pytestmark = pytest.mark.vcan
 ROOT = Path(__file__).resolve().parents[2]
 
 if not _vcan_up():
