@@ -28,12 +28,12 @@ import can
 
 from hal_hil.clock import HostTimeoutError, WallClock
 from hal_hil.config import ConfigError, load_robot_config
+from hal_hil.joint_drivers import status_text
 from hal_hil.master import Master, MasterError
 from hal_hil.motion import STARTED, TERMINATED, MotionRuntime, MoveError, go_from_here
 from hal_hil.trajectory import TrajectoryError
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
-NAMES = {0x01: "STARTED", 0x02: "RUNNING", 0x04: "TERMINATED", 0x08: "ERROR", 0x10: "STOPPED"}
 EXIT_OK, EXIT_FAILED, EXIT_REFUSED = 0, 1, 2
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 USER_ERRORS = (MasterError, MoveError, TrajectoryError, HostTimeoutError)
@@ -47,10 +47,6 @@ class Interrupted(BaseException):
         self.signum = signum
 
 
-def status_text(bits: int) -> str:
-    return "|".join(n for b, n in NAMES.items() if bits & b) or "-"
-
-
 def parse(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="hal-hil", description=__doc__.splitlines()[0])
     ap.add_argument("--config", type=Path, default=CONFIGS / "robot.yaml")
@@ -62,7 +58,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--candump", metavar="FILE", help="embedded: write the bus as candump -L")
     ap.add_argument("--duration", type=float, default=1.0, help="seconds per segment")
     ap.add_argument("--enable-timeout", type=float, default=MotionRuntime.enable_timeout_s,
-                    metavar="S", help="seconds to wait for the drives to enable and settle")
+                    metavar="S",
+                    help="seconds to wait for the drives to enable and settle, or to close "
+                         "their brakes")
     return ap.parse_args(argv)
 
 
@@ -162,7 +160,7 @@ def run(cfg, master: Master, duration: float, enable_timeout_s: float = 2.0) -> 
     print(f"device of {device.jcount} joints started on SYNC {device.start_sync}", flush=True)
     rt.wait(device, move.duration_s + 5.0)
     status = device.status()
-    rest = rt.terminate(device)
+    rest = rt.terminate(device, timeout_s=enable_timeout_s)
     print(f"{'joint':<16}{'status':<20}{'goal':>9}{'resting':>10}")
     for name, goal in zip(names, go.vias[-1].positions, strict=True):
         print(f"{name:<16}{status_text(status[name]):<20}{goal:>9.4f}{rest[name]:>10.4f}")

@@ -31,6 +31,13 @@ from hal_hil.tables import (
 from hal_hil.trajectory import LocationSegment, plan_at, segment_at
 
 STARTED, RUNNING, TERMINATED, ERROR, STOPPED = 0x01, 0x02, 0x04, 0x08, 0x10
+STATUS_NAMES = {STARTED: "STARTED", RUNNING: "RUNNING", TERMINATED: "TERMINATED",
+                ERROR: "ERROR", STOPPED: "STOPPED"}
+
+
+def status_text(bits: int) -> str:
+    """A joint's status bits as the seed names them, e.g. ``STARTED|TERMINATED``."""
+    return "|".join(n for b, n in STATUS_NAMES.items() if bits & b) or "-"
 
 
 class MoveError(RuntimeError):

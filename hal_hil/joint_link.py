@@ -22,6 +22,7 @@ from hal_hil.drives import (
     SEGMENT_INDEX,
     STATUSWORD,
     THEN_TAG,
+    TORQUE_ACTUAL,
     Capabilities,
     Pdo,
     PdoLayout,
@@ -122,6 +123,12 @@ class JointLink:
     @property
     def then_tag(self) -> int:
         return int(self.values.get(THEN_TAG, 0))
+
+    def torque(self) -> float | None:
+        """Actual torque 0x6077 in N m (N for a linear joint), None when no TPDO maps it:
+        CiA 402 gives it in thousandths of the rated torque 0x6076, read at configuration."""
+        raw = self.values.get(TORQUE_ACTUAL)
+        return None if raw is None else raw / 1000.0 * self.rated_torque
 
     def value(self, index: int, default: int | float = 0) -> int | float:
         return self.values.get(index, default)

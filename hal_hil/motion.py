@@ -75,6 +75,7 @@ class Device:
     stopped_by: str | None = None
     errors: dict[str, int] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)  # joint -> why it cannot go on
+    voltage_off: set[str] = field(default_factory=set)  # joints sent disable voltage
 
     @property
     def jcount(self) -> int:
@@ -125,7 +126,7 @@ class MotionRuntime:
         self.names = [j.name for j in master.cfg.joints]
         self.drivers: list[JointDriver] = [
             DRIVERS[jc.mode](master, master.joints[jc.node_id]) for jc in master.cfg.joints]
-        self.device: Device | None = None
+        self.devices: list[Device] = []  # started and not yet terminated, disjoint joints
         master.on_sync.append(self._on_sync)
         master.on_emcy = self._on_emcy
         master.on_lost = self._on_lost
@@ -136,11 +137,15 @@ class MotionRuntime:
     def __exit__(self, *exc: object) -> None:
         self.shutdown()
 
+    @property
+    def device(self) -> Device | None:
+        """The device started last and not yet terminated."""
+        return self.devices[-1] if self.devices else None
+
     def shutdown(self) -> list[str]:
-        """Stop the device (if one runs) and every drive the host enabled; returns what could
-        not be confirmed stopped (see ``Master.stop_drives``)."""
-        dev = self.device
-        if dev is not None:
+        """Stop every device and every drive the host enabled; returns what could not be
+        confirmed stopped (see ``Master.stop_drives``)."""
+        for dev in self.devices:
             for d in dev.drivers:
                 if d.status & RUNNING:
                     d.status = (d.status & ~RUNNING) | STOPPED
@@ -156,24 +161,26 @@ class MotionRuntime:
 
     # ---- events -------------------------------------------------------------------------------
     def _on_sync(self, k: int) -> None:
-        dev = self.device
-        if dev is None:
+        devices = self.devices
+        if not devices:
             return
-        for d in dev.drivers:
-            d.update(k)
-        torques = self._inverse_dynamics(dev, k)
-        for d in dev.drivers:
-            d.on_sync(k, None if torques is None else torques[self.drivers.index(d)])
+        for dev in devices:
+            for d in dev.drivers:
+                d.update(k)
+        torques = self._inverse_dynamics(k)
+        for dev in devices:
+            for d in dev.drivers:
+                d.on_sync(k, None if torques is None else torques[self.drivers.index(d)])
 
-    def _inverse_dynamics(self, dev: Device, k: int) -> list[float] | None:
+    def _inverse_dynamics(self, k: int) -> list[float] | None:
         """Torques for the whole arm's planned motion at the next SYNC (streamed joints of the
-        device move, the others hold where they are); None without a model."""
+        running devices move, the others hold where they are); None without a model."""
         if self.model is None:
             return None
         q, qd, qdd = [], [], []
         any_due = False
         for d in self.drivers:
-            t = d.time_at(k) if d in dev.drivers else None
+            t = d.time_at(k)
             if t is None:
                 q.append(d.link.position)
                 qd.append(0.0)
@@ -187,7 +194,7 @@ class MotionRuntime:
         return list(self.model.inverse(q, qd, qdd)) if any_due else None
 
     def _fail(self, link: JointLink, why: str) -> None:
-        dev = self.device
+        dev = next((v for v in self.devices if any(d.link is link for d in v.drivers)), None)
         if dev is None:
             return
         for d in dev.drivers:
@@ -265,7 +272,17 @@ class MotionRuntime:
                   f"(window {d.link.in_position.window:g})")
         return drivers
 
+    def busy(self, mask: int) -> list[str]:
+        """Joints of ``mask`` in a device not yet terminated."""
+        return [self.names[i] for i, d in enumerate(self.drivers) if mask >> i & 1
+                and any(d in dev.drivers for dev in self.devices)]
+
     def start_move(self, move: Move, mask: int) -> Device:
+        """A device of the joints of ``mask``, enabled, all started on the same SYNC; a joint
+        already in a device that has not terminated is refused, naming it."""
+        taken = self.busy(mask)
+        if taken:
+            raise MoveError(f"joint {', '.join(taken)} already in a running device")
         drivers = self.enable(mask)
         for i, d in enumerate(self.drivers):
             if mask >> i & 1:
@@ -275,8 +292,9 @@ class MotionRuntime:
         k0 = self.master.sync_count + 2
         for d in drivers:
             d.start(k0)
-        self.device = Device(drivers, k0)
-        return self.device
+        dev = Device(drivers, k0)
+        self.devices.append(dev)
+        return dev
 
     def wait(self, device: Device, timeout_s: float) -> Device:
         """Until the device has finished; drives that booted again meanwhile are re-configured
@@ -306,14 +324,40 @@ class MotionRuntime:
 
     def terminate(self, device: Device, timeout_s: float = 1.0) -> dict[str, float]:
         """Stop the motors, apply the brakes (disable operation), determine resting points."""
-        m = self.master
+        self.begin_termination(device)
+        self.master.clock.wait_until(lambda: self.advance_termination(device), timeout_s,
+                                     "the brakes to close")
+        return self.end_termination(device)
+
+    # termination in three steps, for callers that must not block (the program runtime)
+    def begin_termination(self, device: Device) -> None:
+        """Disable operation on every joint of the device: motors stop, brakes close (a joint
+        in Quick stop active is left to ``advance_termination``)."""
         for d in device.drivers:
-            m.controlword(d.link.cfg.node_id, cia402.SWITCH_ON, d.mode)
-        m.clock.wait_until(lambda: all(d.link.power_off_seen() or d.link.silent()
-                                       for d in device.drivers), timeout_s,
-                           "the brakes to close")
-        rest = {}
+            if d.status & RUNNING:  # terminated before it finished: it stopped
+                d.status = (d.status & ~RUNNING) | STOPPED
+            if d.link.state is not cia402.State.QUICK_STOP_ACTIVE:
+                self.master.controlword(d.link.cfg.node_id, cia402.SWITCH_ON, d.mode)
+
+    def advance_termination(self, device: Device) -> bool:
+        """True once every brake of the device is closed. A joint that was quick-stopped
+        stays in Quick stop active (0x605A 5-8, brake open), where disable operation is no
+        transition: once it stands still it gets disable voltage."""
         for d in device.drivers:
-            rest[d.link.cfg.name] = d.link.estimator.mark_resting_point()
-        self.device = None
+            lk = d.link
+            if lk.state is cia402.State.QUICK_STOP_ACTIVE and lk.at_standstill() \
+                    and lk.cfg.name not in device.voltage_off:
+                device.voltage_off.add(lk.cfg.name)
+                self.master.controlword(lk.cfg.node_id, cia402.DISABLE_VOLTAGE, d.mode)
+        return self.brakes_closed(device)
+
+    @staticmethod
+    def brakes_closed(device: Device) -> bool:
+        return all(d.link.power_off_seen() or d.link.silent() for d in device.drivers)
+
+    def end_termination(self, device: Device) -> dict[str, float]:
+        """The joints are free for another device; their resting points are determined."""
+        rest = {d.link.cfg.name: d.link.estimator.mark_resting_point() for d in device.drivers}
+        if device in self.devices:
+            self.devices.remove(device)
         return rest

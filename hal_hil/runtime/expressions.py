@@ -1,0 +1,84 @@
+"""Expressions of interpretable code: trees of tuples, evaluated against an environment.
+
+Forms (values in SI units: rad or m, s, N m; a condition is a number, 0 false, else true):
+
+* ``("num", v)``, ``("str", s)`` (PRINT only), ``("var", name)``, ``("joint", name)`` (the
+  argument of a joint function)
+* ``("bin", op, a, b)`` with op in ``+ - * / < <= > >= == != AND OR``; ``("neg", a)``,
+  ``("not", a)``
+* ``("call", f, args)``: ``THETA(j)`` joint position, ``VELOCITY(j)``, ``TORQUE(j)`` actual
+  torque (0x6077 where the drive maps it, in N m or N), ``ERROR(j)`` following error (planned
+  minus actual while a device moves the joint, else 0), ``TIME()`` seconds since the program
+  began, ``ABS(x)``, ``MIN(a, b)``, ``MAX(a, b)``.
+
+Evaluation is pure: everything outside the tree comes from the :class:`Environment`.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Callable
+from typing import Protocol
+
+from hal_hil.runtime.code import Expr
+
+
+class ProgramError(RuntimeError):
+    """A program failed at run time; the message names the place (file:line:column)."""
+
+
+class Environment(Protocol):
+    def variable(self, name: str) -> float: ...
+
+    def joint(self, quantity: str, name: str) -> float: ...
+
+    def now(self) -> float: ...
+
+
+JOINT_FUNCTIONS = ("THETA", "VELOCITY", "TORQUE", "ERROR")
+FUNCTIONS = {"ABS": (1, abs), "MIN": (2, min), "MAX": (2, max)}
+_BIN: dict[str, Callable[[float, float], float]] = {
+    "+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv,
+    "<": lambda a, b: float(a < b), "<=": lambda a, b: float(a <= b),
+    ">": lambda a, b: float(a > b), ">=": lambda a, b: float(a >= b),
+    "==": lambda a, b: float(a == b), "!=": lambda a, b: float(a != b),
+}
+
+
+def evaluate(x: Expr, env: Environment) -> float | str:
+    kind = x[0]
+    if kind == "num":
+        return x[1]
+    if kind == "var":
+        return env.variable(x[1])
+    if kind == "bin":
+        op = x[1]
+        if op == "AND":
+            return float(bool(evaluate(x[2], env)) and bool(evaluate(x[3], env)))
+        if op == "OR":
+            return float(bool(evaluate(x[2], env)) or bool(evaluate(x[3], env)))
+        a, b = evaluate(x[2], env), evaluate(x[3], env)
+        if op == "/" and b == 0:
+            raise ProgramError("division by zero")
+        return _BIN[op](a, b)
+    if kind == "neg":
+        return -evaluate(x[1], env)
+    if kind == "not":
+        return float(not evaluate(x[1], env))
+    if kind == "str":
+        return x[1]
+    if kind == "call":
+        name, args = x[1], x[2]
+        if name in JOINT_FUNCTIONS:
+            return env.joint(name, args[0][1])
+        if name == "TIME":
+            return env.now()
+        arity, fn = FUNCTIONS[name]
+        if len(args) != arity:
+            raise ProgramError(f"{name} takes {arity} argument{'s' * (arity > 1)}")
+        return fn(*(evaluate(a, env) for a in args))
+    raise ProgramError(f"cannot evaluate {x!r}")
+
+
+def truth(x: Expr, env: Environment) -> bool:
+    return bool(evaluate(x, env))

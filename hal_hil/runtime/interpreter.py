@@ -1,0 +1,128 @@
+"""The interpreter: runs one process's code from its PC until it waits, or terminates.
+
+No preemption (the seed's level-one rule): ``run`` returns only when the process gives up its
+turn (a dependent wait with dependents, an event wait, a PAUSE) or terminates. Everything that
+touches the world (moves, stops, time, printing, joint values) goes through a
+:class:`Machine`, so the interpreter is pure logic and is tested on its own. A loop that never
+waits would hold the arm's host forever: after ``budget`` instructions in one turn it is a
+:class:`ProgramError`.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from hal_hil.runtime.code import Code
+from hal_hil.runtime.expressions import Environment, ProgramError, evaluate, truth
+from hal_hil.runtime.scheduler import Onid, Process, Scheduler, SchedulerError
+
+
+class Machine(Environment, Protocol):
+    """What the interpreter needs from the runtime around it."""
+
+    def prepare_move(self, move: int, p: Process) -> None: ...
+
+    def start_move(self, move: int, p: Process) -> None:
+        """Start the prepared move as a device adopted by ``p`` (``Scheduler.adopt``)."""
+
+    def stop(self, group: str) -> None: ...
+
+    def pause(self, p: Process, seconds: float) -> None:
+        """Suspend ``p`` (``Scheduler.suspend``) and resume it ``seconds`` later."""
+
+    def print(self, text: str) -> None: ...
+
+    def monitor_owner(self, onid: Onid, p: Process) -> None:
+        """``p`` enabled ``onid``: its conclusions will be ``p``'s dependents."""
+
+
+class Interpreter:
+    budget = 1_000_000  # instructions one turn may run without waiting
+
+    def __init__(self, code: Code, scheduler: Scheduler, machine: Machine,
+                 onids: list[Onid]) -> None:
+        self.code = code
+        self.sched = scheduler
+        self.machine = machine
+        self.onids = onids
+        self.variables: dict[str, float] = dict(code.variables)
+        self.executed = 0  # instructions, all turns
+
+    def run(self, p: Process) -> str:
+        """Run ``p`` until it waits ("wait") or terminates ("terminate")."""
+        code, sched, m = self.code, self.sched, self.machine
+        n = 0
+        while True:
+            pc = p.pc
+            if not 0 <= pc < len(code.instructions):
+                raise ProgramError(f"{code.source}: process {p.pid} ran off the code (pc {pc})")
+            ins = code.instructions[pc]
+            p.pc = pc + 1
+            n += 1
+            self.executed += 1
+            if n > self.budget:
+                raise ProgramError(f"{code.where(pc)}: {self.budget} instructions without "
+                                   "waiting (no preemption: a loop needs a PAUSE or a WAIT)")
+            op, a = ins.op, ins.args
+            try:
+                if op == "ASSIGN":
+                    self.variables[a[0]] = evaluate(a[1], m)
+                elif op == "JUMP":
+                    p.pc = code.labels[a[0]]
+                elif op == "JUMP_IF_NOT":
+                    if not truth(a[0], m):
+                        p.pc = code.labels[a[1]]
+                elif op == "PRINT":
+                    m.print(" ".join(_text(evaluate(x, m)) for x in a[0]))
+                elif op == "PREPARE_MOVE":
+                    m.prepare_move(a[0], p)
+                elif op == "START_MOVE":
+                    m.start_move(a[0], p)
+                elif op == "WAIT":
+                    if sched.wait(p):
+                        return "wait"
+                elif op == "WAIT_ENABLE":
+                    m.monitor_owner(self.onids[a[0]], p)
+                    sched.wait_enable(p, self.onids[a[0]])
+                elif op == "RUN_ENABLE":
+                    m.monitor_owner(self.onids[a[0]], p)
+                    sched.run_enable(self.onids[a[0]])
+                elif op == "DISABLE":
+                    sched.disable(self.onids[a[0]])
+                elif op == "SPROUT":
+                    sched.sprout(code.labels[a[0]], p)
+                elif op == "TERMINATE":
+                    sched.terminate(p)
+                    return "terminate"
+                elif op == "SIGNAL":
+                    sched.signal(a[0])
+                elif op == "WAIT_EVENT":
+                    if sched.wait_event(p, a[0], f"event {code.events[a[0]]}"):
+                        return "wait"
+                elif op == "STOP":
+                    m.stop(a[0])
+                elif op == "PAUSE":
+                    m.pause(p, float(evaluate(a[0], m)))
+                    return "wait"
+                else:  # pragma: no cover - Instr refuses unknown ops
+                    raise ProgramError(f"no such instruction {op}")
+            except ProgramError as exc:
+                text = str(exc)
+                if text.startswith(code.source + ":"):
+                    raise
+                raise ProgramError(f"{code.where(pc)}: {text}") from None
+            except (SchedulerError, ValueError, ArithmeticError, KeyError) as exc:
+                raise ProgramError(f"{code.where(pc)}: {exc}") from None
+
+    # the machine's variables, for expressions
+    def variable(self, name: str) -> float:
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ProgramError(f"variable {name} has no value") from None
+
+
+def _text(v: float | str) -> str:
+    if isinstance(v, str):
+        return v
+    return f"{v:.6g}"

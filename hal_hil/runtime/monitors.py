@@ -1,0 +1,82 @@
+"""Software on-monitors, checked at servo level (each SYNC, or every ``EVERY`` seconds).
+
+The seed's monitor: started (``on_start``), it turns its enable bit on, clears its buffers and
+schedules its check; each check looks at the kill bit first (set: clear it and dismiss, never
+to run again until started anew), then evaluates the condition; when it holds, the immediate
+action happens at once (stopping a group's devices) and the conclusion is instantiated as a new
+interpreter, and the monitor dismisses without rescheduling itself (its enable bit is cleared,
+so it can be enabled again).
+
+**Firing rule (level-triggered).** A monitor fires at the first check at which its condition is
+true, including the first check after it is enabled: a guarded move whose force is already over
+its limit when the move starts stops at once. This is the seed's check-then-act, and the
+opposite of KRL's edge rule, under which a condition already true when the interrupt is switched
+on never fires. The first check is at the first SYNC after enabling.
+
+Hardware monitors (armed on the drives, checked by the firmware) and a force sensor fit the same
+record: ``MonitorSpec.condition`` then names a drive-side test and ``start`` arms it instead of
+scheduling a host-side check.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from hal_hil.runtime.code import MonitorSpec
+from hal_hil.runtime.expressions import Environment, truth
+from hal_hil.runtime.scheduler import ENABLE, KILL, Onid, Process
+
+
+@dataclass(eq=False)
+class Watch:
+    """A started monitor: when it is next due and whose conclusions are its dependents."""
+
+    onid: Onid
+    spec: MonitorSpec
+    owner: Process | None
+    due: float
+
+
+class Monitors:
+    """The scheduled checks. ``fire(watch)`` is called for each monitor whose condition holds
+    (the immediate action and posting the conclusion are the caller's)."""
+
+    def __init__(self, specs: list[MonitorSpec], period_s: float,
+                 fire: Callable[[Watch], None]) -> None:
+        self.onids = [Onid(i) for i in range(len(specs))]
+        self.specs = specs
+        self.period_s = period_s
+        self.fire = fire
+        self.owners: dict[int, Process] = {}
+        self.scheduled: dict[int, Watch] = {}
+        self.now = 0.0
+        self.checks = 0
+
+    def start(self, onid: Onid) -> None:
+        """The seed's first entry: enable bit on, buffers cleared, check scheduled."""
+        onid.status |= ENABLE
+        self.scheduled[onid.opc] = Watch(onid, self.specs[onid.opc],
+                                         self.owners.get(onid.opc), self.now)
+
+    def check(self, now: float, env: Environment) -> None:
+        """Servo level: run every due check, in monitor order (deterministic)."""
+        self.now = now
+        for opc in sorted(self.scheduled):
+            w = self.scheduled[opc]
+            if w.due > now + 1e-9:
+                continue
+            if w.onid.status & KILL:  # disabled: clear and dismiss
+                w.onid.status &= ~(KILL | ENABLE)
+                del self.scheduled[opc]
+                continue
+            self.checks += 1
+            if truth(w.spec.condition, env):
+                w.onid.status &= ~ENABLE
+                del self.scheduled[opc]
+                self.fire(w)
+            else:
+                w.due = now + (w.spec.every_s or self.period_s)
+
+    def active(self) -> bool:
+        return bool(self.scheduled)

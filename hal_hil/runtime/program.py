@@ -1,0 +1,288 @@
+"""A program on the arm: the scheduler, the interpreter and the monitors over a MotionRuntime.
+
+The seed's levels become an order of work (see docs/runtime.md):
+
+* **servo level**, at every SYNC (a master ``on_sync`` callback, after the devices have
+  streamed their targets): devices that finished are terminated (motors stopped, brakes
+  applied, resting points), THEN points reached are noted (CSP: the host's own time of the via;
+  segment mode: the THEN tag the drive reports), due monitors are checked and, when one fires,
+  its immediate action (stopping a group's devices) is done at once, PAUSE timers run out.
+  Nothing here waits, so it may run on the bus's receive thread in real time.
+* **interpreter level**, between SYNCs on the program's thread: what the servo level noted is
+  handed to the scheduler in order (THEN code and conclusions sprouted, devices terminated as
+  dependents, paused processes resumed), then the run queue is run, FIFO, each process until it
+  waits or terminates. Start move is the one instruction that blocks (enabling the drives); the
+  servo level keeps running meanwhile.
+
+In virtual time both levels run on one thread and a program gives the same frames every time.
+"""
+
+from __future__ import annotations
+
+import heapq
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from hal_hil.clock import HostTimeoutError
+from hal_hil.joint_drivers import MoveError, status_text
+from hal_hil.motion import Device, MotionRuntime, Move
+from hal_hil.runtime.code import Code
+from hal_hil.runtime.expressions import ProgramError, evaluate
+from hal_hil.runtime.interpreter import Interpreter
+from hal_hil.runtime.monitors import Monitors, Watch
+from hal_hil.runtime.scheduler import EVENT_WAIT, Onid, Process, Scheduler
+from hal_hil.trajectory import GoTable, Via, plan_at
+
+
+@dataclass(eq=False)
+class Running:
+    """A device a program started: its scheduler record and its THEN points."""
+
+    device: Device
+    record: Process
+    group: str
+    via_times: list[float]  # s from the start, cumulative
+    thens: list[str | None]  # label per via
+    fired: set[int] = field(default_factory=set)
+    terminating: bool = False
+
+
+class ProgramRuntime:
+    """Runs one :class:`Code` on a running :class:`MotionRuntime`; ``run`` returns when the
+    program's root process has terminated and its devices are terminated."""
+
+    def __init__(self, code: Code, motion: MotionRuntime,
+                 out: Callable[[str], None] = print) -> None:
+        self.code = code
+        self.motion = motion
+        self.master = m = motion.master
+        self.clock = m.clock
+        self.period_s = m.cfg.sync_period_us * 1e-6
+        self.out = out
+        self.sched = Scheduler(on_start=self._start_monitor)
+        self.monitors = Monitors(code.monitors, self.period_s, self._fired)
+        self.interp = Interpreter(code, self.sched, self, self.monitors.onids)
+        self.posted: deque[tuple] = deque()  # servo level -> interpreter level, in order
+        self.running: list[Running] = []
+        self.prepared: dict[int, tuple[Move, int, list[float], list[str | None]]] = {}
+        self.timers: list[tuple[float, int, Process]] = []
+        self._seq = 0
+        self._lock = threading.Lock()  # monitors are started here and checked at servo level
+        self.log: list[tuple[float, str, str]] = []  # (program time, kind, text)
+        self.t0 = self.clock.now()
+        self.joint_index = {n: i for i, n in enumerate(motion.names)}
+        m.on_sync.append(self._servo_level)
+
+    # ---- the environment of expressions -------------------------------------------------------
+    def variable(self, name: str) -> float:
+        return self.interp.variable(name)
+
+    def now(self) -> float:
+        return self.clock.now() - self.t0
+
+    def joint(self, quantity: str, name: str) -> float:
+        d = self.motion.drivers[self.joint_index[name]]
+        link = d.link
+        if quantity == "THETA":
+            return link.position
+        if quantity == "VELOCITY":
+            return link.estimator.jcb.velocity
+        if quantity == "TORQUE":
+            torque = link.torque()
+            if torque is None:
+                raise ProgramError(f"TORQUE({name}): the drive's actual torque 0x6077 is not "
+                                   "mapped (drive profile: pdo: tpdo2)")
+            return torque
+        if quantity == "ERROR":
+            return self._following_error(d)
+        raise ProgramError(f"no joint quantity {quantity}")
+
+    def _following_error(self, d) -> float:
+        k0 = getattr(d, "k0", None)
+        if k0 is None or not d.running:
+            return 0.0
+        t = max(0.0, (self.master.sync_count - k0) * self.period_s)
+        return plan_at(d.loc, t)[0] - d.link.position
+
+    # ---- what the interpreter asks for ------------------------------------------------------
+    def _group(self, name: str) -> tuple[str, ...]:
+        if name in self.code.groups:
+            return self.code.groups[name]
+        if name in self.joint_index:
+            return (name,)
+        raise ProgramError(f"no group or joint {name}")
+
+    def prepare_move(self, move: int, p: Process) -> None:
+        """From where the arm is now, with the via expressions' values now."""
+        spec = self.code.moves[move]
+        group = self._group(spec.group)
+        here = self.motion.positions()
+        durations = [None if v.duration is None else float(evaluate(v.duration, self))
+                     for v in spec.vias]
+        if any(x is None for x in durations):
+            total = None if spec.duration is None else float(evaluate(spec.duration, self))
+            if total is None:
+                raise ProgramError("a move needs a DURATION")
+            given = sum(x for x in durations if x is not None)
+            share = (total - given) / sum(1 for x in durations if x is None)
+            if share <= 0:
+                raise ProgramError(f"DURATION {total:g} s leaves no time for the vias "
+                                   "without one")
+            durations = [share if x is None else x for x in durations]
+        vias, times, thens, t = [], [], [], 0.0
+        for i, (v, dur) in enumerate(zip(spec.vias, durations, strict=True)):
+            pos = list(here)
+            for name, x in zip(group, v.goal, strict=True):
+                pos[self.joint_index[name]] = float(evaluate(x, self))
+            vias.append(Via(tuple(pos), max(1, round(dur * 1000)), i + 1))
+            t += dur
+            times.append(t)
+            thens.append(v.then)
+        mask = sum(1 << self.joint_index[n] for n in group)
+        try:
+            prepared = self.motion.prepare_move(GoTable(tuple(here), tuple(vias)))
+        except MoveError as exc:
+            raise ProgramError(str(exc)) from None
+        self.prepared[move] = (prepared, mask, times, thens)
+
+    def start_move(self, move: int, p: Process) -> None:
+        if move not in self.prepared:
+            raise ProgramError("START_MOVE of a move that was not prepared")
+        prepared, mask, times, thens = self.prepared.pop(move)
+        group = self.code.moves[move].group
+        try:
+            device = self.motion.start_move(prepared, mask)
+        except MoveError as exc:
+            raise ProgramError(str(exc)) from None
+        record = self.sched.adopt(p)
+        self.running.append(Running(device, record, group, times, thens))
+        self._note("move", f"MOVE {group} started on SYNC {device.start_sync}")
+
+    def stop(self, group: str) -> None:
+        joints = set(self._group(group))
+        for r in self.running:
+            for d in r.device.drivers:
+                if d.running and d.link.cfg.name in joints:
+                    d.stop()
+                    r.device.stopped_by = r.device.stopped_by or f"STOP {group}"
+
+    def pause(self, p: Process, seconds: float) -> None:
+        self.sched.suspend(p, f"PAUSE {seconds:g} s")
+        self._seq += 1
+        heapq.heappush(self.timers, (self.clock.now() + max(0.0, seconds), self._seq, p))
+
+    def print(self, text: str) -> None:
+        self._note("print", text)
+
+    def monitor_owner(self, onid: Onid, p: Process) -> None:
+        self.monitors.owners[onid.opc] = p
+
+    def _start_monitor(self, onid: Onid) -> None:
+        with self._lock:
+            self.monitors.start(onid)
+
+    def _note(self, kind: str, text: str) -> None:
+        self.log.append((self.now(), kind, text))
+        self.out(text if kind == "print" else f"[{self.now():7.3f} s] {text}")
+
+    # ---- servo level (each SYNC; never waits) -----------------------------------------------
+    def _servo_level(self, k: int) -> None:
+        for r in list(self.running):
+            self._then_points(r, k)
+            dev = r.device
+            if not r.terminating and dev.finished:
+                r.terminating = True
+                self.motion.begin_termination(dev)
+                self.posted.append(("ended", r))
+            if r.terminating and self.motion.advance_termination(dev):
+                self.motion.end_termination(dev)
+                self.running.remove(r)
+                self.posted.append(("device", r))
+        with self._lock:
+            self.monitors.check(self.now(), self)
+        now = self.clock.now()
+        while self.timers and self.timers[0][0] <= now + 1e-9:
+            self.posted.append(("resume", heapq.heappop(self.timers)[2]))
+
+    def _then_points(self, r: Running, k: int) -> None:
+        if r.terminating:
+            return
+        csp = [d for d in r.device.drivers if d.mode > 0]  # a standard mode: the host times it
+        if csp:  # the host's own time of each via
+            t = (k - r.device.start_sync) * self.period_s
+            reached = [i for i, tv in enumerate(r.via_times) if t >= tv - 1e-9]
+        else:  # the THEN tag the drives report (tags are via numbers, 1-based)
+            tag = max(d.link.then_tag for d in r.device.drivers)
+            reached = list(range(min(tag, len(r.via_times))))
+        for i in reached:
+            if i not in r.fired:
+                r.fired.add(i)
+                if r.thens[i] is not None:
+                    self.posted.append(("then", r, i))
+
+    def _fired(self, w: Watch) -> None:
+        if w.spec.stop is not None:
+            self.stop(w.spec.stop)
+        self.posted.append(("fired", w))
+
+    # ---- interpreter level ----------------------------------------------------------------
+    def _drain(self) -> None:
+        while self.posted:
+            item = self.posted.popleft()
+            kind = item[0]
+            if kind == "then":
+                r, i = item[1], item[2]
+                self._note("then", f"THEN of via {i + 1} of MOVE {r.group}")
+                self.sched.sprout(self.code.labels[r.thens[i]], r.record.mother)
+            elif kind == "fired":
+                w = item[1]
+                self._note("monitor", f"monitor {w.spec.name} fired"
+                           + (f": STOP {w.spec.stop}" if w.spec.stop else ""))
+                owner = w.owner
+                if w.spec.conclusion is not None and owner is not None and owner.alive:
+                    self.sched.sprout(self.code.labels[w.spec.conclusion], owner)
+            elif kind == "ended":
+                r = item[1]
+                st = ", ".join(f"{n} {status_text(b)}" for n, b in r.device.status().items())
+                self._note("move", f"MOVE {r.group} ended: {st}"
+                           + (f" ({r.device.stopped_by})" if r.device.stopped_by else ""))
+            elif kind == "device":
+                self.sched.terminate(item[1].record)
+            elif kind == "resume":
+                self.sched.resume(item[1])
+
+    def run(self, timeout_s: float = 600.0) -> None:
+        """Until the program has ended; a ProgramError names the place that failed."""
+        root = self.sched.root(self.code.entry)
+        deadline = self.clock.now() + timeout_s
+        while True:
+            self._drain()
+            while (p := self.sched.dequeue()) is not None:
+                self.interp.run(p)
+                self._drain()
+            if not root.alive and not self.running and not self.posted:
+                return
+            self._check_stuck()
+            try:
+                self.clock.wait_until(lambda: bool(self.posted),
+                                      max(0.0, deadline - self.clock.now()), "the program")
+            except HostTimeoutError:
+                raise ProgramError(f"{self.code.source}: still running after {timeout_s:g} s: "
+                                   f"{self._waiting()}") from None
+
+    def _waiting(self) -> str:
+        out = []
+        for p in self.sched.live.values():
+            if p.kind == "interpreter":
+                what = p.waiting_for if p.waittype == EVENT_WAIT else \
+                    f"{p.dependents} dependent(s)"
+                out.append(f"process {p.pid} at {self.code.where(p.pc - 1)} waits for {what}")
+        return "; ".join(out) or "nothing runs"
+
+    def _check_stuck(self) -> None:
+        """Every live process waits on an event no one can signal any more."""
+        if self.posted or self.running or self.timers or self.monitors.active():
+            return
+        raise ProgramError(f"{self.code.source}: deadlock: {self._waiting()}")
