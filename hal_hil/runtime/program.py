@@ -26,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from hal_hil.clock import HostTimeoutError
-from hal_hil.joint_drivers import MoveError, status_text
+from hal_hil.joint_drivers import ERROR, MoveError, status_text
 from hal_hil.motion import Device, MotionRuntime, Move
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.expressions import ProgramError, evaluate
@@ -47,6 +47,8 @@ class Running:
     thens: list[str | None]  # label per via
     fired: set[int] = field(default_factory=set)
     terminating: bool = False
+    then_at: dict[int, float] = field(default_factory=dict)  # via -> clock time its THEN ran
+    started_at: float | None = None  # clock time of the start SYNC
 
 
 class ProgramRuntime:
@@ -66,11 +68,13 @@ class ProgramRuntime:
         self.interp = Interpreter(code, self.sched, self, self.monitors.onids)
         self.posted: deque[tuple] = deque()  # servo level -> interpreter level, in order
         self.running: list[Running] = []
+        self.history: list[Running] = []  # every device the program started, in order
         self.prepared: dict[int, tuple[Move, int, list[float], list[str | None]]] = {}
         self.timers: list[tuple[float, int, Process]] = []
         self._seq = 0
         self._lock = threading.Lock()  # monitors are started here and checked at servo level
         self.log: list[tuple[float, str, str]] = []  # (program time, kind, text)
+        self.failures: list[str] = []  # what failed at run time (ERROR joints, lost drives)
         self.t0 = self.clock.now()
         self.joint_index = {n: i for i, n in enumerate(motion.names)}
         m.on_sync.append(self._servo_level)
@@ -157,7 +161,9 @@ class ProgramRuntime:
         except MoveError as exc:
             raise ProgramError(str(exc)) from None
         record = self.sched.adopt(p)
-        self.running.append(Running(device, record, group, times, thens))
+        run = Running(device, record, group, times, thens)
+        self.running.append(run)
+        self.history.append(run)
         self._note("move", f"MOVE {group} started on SYNC {device.start_sync}")
 
     def stop(self, group: str) -> None:
@@ -190,6 +196,8 @@ class ProgramRuntime:
     # ---- servo level (each SYNC; never waits) -----------------------------------------------
     def _servo_level(self, k: int) -> None:
         for r in list(self.running):
+            if k == r.device.start_sync:
+                r.started_at = self.clock.now()
             self._then_points(r, k)
             dev = r.device
             if not r.terminating and dev.finished:
@@ -234,6 +242,7 @@ class ProgramRuntime:
             kind = item[0]
             if kind == "then":
                 r, i = item[1], item[2]
+                r.then_at[i] = self.clock.now()
                 self._note("then", f"THEN of via {i + 1} of MOVE {r.group}")
                 self.sched.sprout(self.code.labels[r.thens[i]], r.record.mother)
             elif kind == "fired":
@@ -248,6 +257,12 @@ class ProgramRuntime:
                 st = ", ".join(f"{n} {status_text(b)}" for n, b in r.device.status().items())
                 self._note("move", f"MOVE {r.group} ended: {st}"
                            + (f" ({r.device.stopped_by})" if r.device.stopped_by else ""))
+                bad = [n for n, b in r.device.status().items() if b & ERROR]
+                if bad:
+                    self.failures.append(f"MOVE {r.group}: {', '.join(bad)} ended in ERROR"
+                                         + (f" ({r.device.stopped_by})"
+                                            if r.device.stopped_by else ""))
+                self.failures.extend(f"{n}: {why}" for n, why in r.device.failures.items())
             elif kind == "device":
                 self.sched.terminate(item[1].record)
             elif kind == "resume":
@@ -264,13 +279,31 @@ class ProgramRuntime:
                 self._drain()
             if not root.alive and not self.running and not self.posted:
                 return
+            self._service()
             self._check_stuck()
             try:
-                self.clock.wait_until(lambda: bool(self.posted),
+                self.clock.wait_until(lambda: bool(self.posted) or self._rebooted(),
                                       max(0.0, deadline - self.clock.now()), "the program")
             except HostTimeoutError:
                 raise ProgramError(f"{self.code.source}: still running after {timeout_s:g} s: "
                                    f"{self._waiting()}") from None
+
+    def _rebooted(self) -> bool:
+        return any(lk.rebooted and lk.failed is None for lk in self.master.joints.values())
+
+    def _service(self) -> None:
+        """Drives that booted again are re-configured here, between frames (never inside a
+        bus callback); one that refuses is a failure of the device it was in."""
+        if not self._rebooted():
+            return
+        for lk in self.master.service():
+            self._note("drive", f"node {lk.cfg.node_id} ({lk.cfg.name}) booted again: "
+                       "re-configured")
+        for lk in self.master.joints.values():
+            if lk.failed is not None:
+                for r in self.running:
+                    if any(d.link is lk for d in r.device.drivers):
+                        r.device.failures.setdefault(lk.cfg.name, lk.failed)
 
     def _waiting(self) -> str:
         out = []
