@@ -1,17 +1,21 @@
-"""``hal-hil``: the host runs a move on the robot.
+"""``hal-hil``: the host runs a motion program on the robot.
 
-    hal-hil                                   # embedded default: simulated arm, virtual time
-    hal-hil --mode segments --candump run.log
-    hal-hil --interface socketcan --channel vcan0   # real drives, or hal-sim on vcan0
+    hal-hil                                   # the bundled example, embedded simulated arm
+    hal-hil run configs/programs/two_groups.al --candump run.log
+    hal-hil run PROGRAM --interface socketcan --channel vcan0   # hal-sim on vcan0, or drives
 
-It boots every drive (reset, boot-up, identity, PDO and heartbeat configuration, NMT start),
-produces SYNC, prepares a GO table of two vias with THEN tags (tables, joint loading at the
-vias, limit check), starts all joints as one device on one SYNC, waits for the device, and
-terminates it (brakes applied, resting points). Every way out (an error, an exception, SIGINT,
-SIGTERM) first stops every drive the host enabled and sees it disabled.
+The program is compiled first (a malformed one is refused, ``file:line:column: reason``, before
+anything is on the bus); then the host boots every drive (reset, boot-up, identity, PDO and
+heartbeat configuration, NMT start), produces SYNC and runs the program: each move is printed
+as it starts and ends (status per joint), with what each monitor and THEN block did. Every way
+out (an error, an exception, SIGINT, SIGTERM) first stops every drive the host enabled and sees
+it disabled.
 
-Exit status (docs/connecting-a-drive.md): 0 done; 1 failed at run time; 2 refused before any
-drive was enabled (one line: what and why); 130 / 143 stopped on SIGINT / SIGTERM.
+Exit status (docs/connecting-a-drive.md): 0 the program ran to its end (a STOP it asked for, by
+a monitor or a statement, is part of that); 1 failed at run time (a move ended in ERROR, a drive
+was lost, a program error while running); 2 refused before any drive was enabled (bad option,
+config or program, EDS or identity mismatch: one line, what and why); 130 / 143 stopped on
+SIGINT / SIGTERM.
 """
 
 from __future__ import annotations
@@ -28,15 +32,19 @@ import can
 
 from hal_hil.clock import HostTimeoutError, WallClock
 from hal_hil.config import ConfigError, load_robot_config
-from hal_hil.joint_drivers import status_text
+from hal_hil.language import CompileError, compile_file
 from hal_hil.master import Master, MasterError
-from hal_hil.motion import STARTED, TERMINATED, MotionRuntime, MoveError, go_from_here
+from hal_hil.motion import MotionRuntime, MoveError
+from hal_hil.runtime.code import Code
+from hal_hil.runtime.expressions import ProgramError
+from hal_hil.runtime.program import ProgramRuntime
 from hal_hil.trajectory import TrajectoryError
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 EXIT_OK, EXIT_FAILED, EXIT_REFUSED = 0, 1, 2
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
-USER_ERRORS = (MasterError, MoveError, TrajectoryError, HostTimeoutError)
+USER_ERRORS = (MasterError, MoveError, TrajectoryError, HostTimeoutError, ProgramError)
+EXAMPLE = CONFIGS / "programs" / "via_then.al"  # what ``hal-hil`` alone runs
 
 
 class Interrupted(BaseException):
@@ -48,7 +56,12 @@ class Interrupted(BaseException):
 
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="hal-hil", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="hal-hil", description=__doc__.splitlines()[0],
+                                 usage="hal-hil [run PROGRAM] [options]")
+    ap.add_argument("command", nargs="?", choices=["run"],
+                    help="run PROGRAM (without: the bundled example, configs/programs/"
+                         "via_then.al)")
+    ap.add_argument("program", nargs="?", type=Path, help="a motion program (docs/language.md)")
     ap.add_argument("--config", type=Path, default=CONFIGS / "robot.yaml")
     ap.add_argument("--rack", type=Path, default=None,
                     help="embedded: the simulated rack's config (default: the stanford arm's)")
@@ -56,12 +69,18 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--channel", help="override the config's bus channel")
     ap.add_argument("--mode", choices=["csp", "segments"], help="drive mode for every joint")
     ap.add_argument("--candump", metavar="FILE", help="embedded: write the bus as candump -L")
-    ap.add_argument("--duration", type=float, default=1.0, help="seconds per segment")
+    ap.add_argument("--timeout", type=float, default=600.0, metavar="S",
+                    help="give up on a program still running after this long")
     ap.add_argument("--enable-timeout", type=float, default=MotionRuntime.enable_timeout_s,
                     metavar="S",
                     help="seconds to wait for the drives to enable and settle, or to close "
                          "their brakes")
-    return ap.parse_args(argv)
+    args = ap.parse_args(argv)
+    if args.command is None:
+        args.program = EXAMPLE
+    elif args.program is None:
+        ap.error("run needs a PROGRAM file")
+    return args
 
 
 def _raise_on_signal(signum: int, frame: object) -> None:
@@ -74,12 +93,16 @@ def _raise_on_signal(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
     logging.basicConfig(level=logging.WARNING, format="hal-hil: %(message)s")
-    if not 0.1 <= args.duration <= 30.0:
-        return _refuse("--duration must be 0.1..30 s")
     try:
         cfg = load_robot_config(args.config)
     except ConfigError as exc:
         return _refuse(str(exc))
+    try:
+        code = compile_file(args.program, cfg.joints)
+    except CompileError as exc:
+        return _refuse(str(exc))
+    except OSError as exc:
+        return _refuse(f"cannot read {args.program}: {exc.strerror or exc}")
     interface = args.interface or cfg.interface
     cfg = replace(cfg, interface=interface, channel=args.channel or cfg.channel,
                   joints=tuple(replace(j, mode=args.mode) if args.mode else j
@@ -90,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         for s in EXIT_SIGNAL:
             signal.signal(s, _raise_on_signal)
     try:
-        return _main(args, cfg, interface)
+        return _main(args, cfg, interface, code)
     except Interrupted as exc:
         print(f"hal-hil: stopped by {exc}; every drive disabled", file=sys.stderr)
         return EXIT_SIGNAL[exc.signum]
@@ -109,7 +132,7 @@ def _refuse(reason: str) -> int:
     return EXIT_REFUSED
 
 
-def _main(args: argparse.Namespace, cfg, interface: str) -> int:
+def _main(args: argparse.Namespace, cfg, interface: str, code: Code) -> int:
     embedded = None
     try:
         if interface == "inproc":
@@ -131,7 +154,7 @@ def _main(args: argparse.Namespace, cfg, interface: str) -> int:
             return _refuse(str(exc))
         with master:
             try:
-                return run(cfg, master, args.duration, args.enable_timeout)
+                return run(master, code, args.enable_timeout, args.timeout)
             except USER_ERRORS as exc:
                 problems = master.stop_drives()
                 enabled_any = bool(problems) or master.was_enabled
@@ -144,31 +167,20 @@ def _main(args: argparse.Namespace, cfg, interface: str) -> int:
             bus.shutdown()
 
 
-def run(cfg, master: Master, duration: float, enable_timeout_s: float = 2.0) -> int:
+def run(master: Master, code: Code, enable_timeout_s: float = 2.0,
+        timeout_s: float = 600.0) -> int:
+    """Boot, run the program, say how each move ended; the exit status."""
     rt = MotionRuntime.running(master, settle_s=0.1)
     rt.enable_timeout_s = enable_timeout_s
-    names = rt.names
     for note in master.notes:
         print(note)
-    offsets = [[0.3, 0.2, 0.1, 0.4, -0.3, 0.5], [0.6, 0.4, 0.25, 0.8, -0.6, 1.0]]
-    go = go_from_here(rt.positions(), [off[:len(names)] for off in offsets],
-                      round(duration * 1000))
-    move = rt.prepare_move(go)
-    print(f"booted {len(master.joints)} drives; move of {len(go.vias)} segments prepared "
-          f"({', '.join(sorted({j.mode for j in cfg.joints}))})", flush=True)
-    device = rt.start_move(move, (1 << len(names)) - 1)
-    print(f"device of {device.jcount} joints started on SYNC {device.start_sync}", flush=True)
-    rt.wait(device, move.duration_s + 5.0)
-    status = device.status()
-    rest = rt.terminate(device, timeout_s=enable_timeout_s)
-    print(f"{'joint':<16}{'status':<20}{'goal':>9}{'resting':>10}")
-    for name, goal in zip(names, go.vias[-1].positions, strict=True):
-        print(f"{name:<16}{status_text(status[name]):<20}{goal:>9.4f}{rest[name]:>10.4f}")
-    if device.stopped_by:
-        print(f"device stopped: {device.stopped_by}")
-    for name, why in device.failures.items():
-        print(f"{name}: {why}")
-    return EXIT_OK if all(s == STARTED | TERMINATED for s in status.values()) else EXIT_FAILED
+    print(f"booted {len(master.joints)} drives; running {code.source}", flush=True)
+    program = ProgramRuntime(code, rt, out=lambda text: print(text, flush=True))
+    program.run(timeout_s)
+    if program.failures:
+        print(f"hal-hil: {'; '.join(program.failures)}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 if __name__ == "__main__":

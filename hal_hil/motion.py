@@ -215,9 +215,13 @@ class MotionRuntime:
         self._fail(link, f"{link.cfg.name} lost")
 
     # ---- the seed's instructions -----------------------------------------------------------------
-    def prepare_move(self, go: GoTable) -> Move:
+    def prepare_move(self, go: GoTable, mask: int | None = None) -> Move:
+        """Tables through the GO table's vias, limit-checked for the joints of ``mask``
+        (default: all), with the joint loading at the vias."""
         loc = location_tables(go)
-        check_limits(loc, [j.limits for j in self.master.cfg.joints], self.names)
+        moving = None if mask is None else [i for i in range(len(self.names)) if mask >> i & 1]
+        check_limits(loc, [j.limits for j in self.master.cfg.joints], self.names, go.start,
+                     moving)
         inertia = self.model.inertia_tables(go.start, loc) if self.model is not None else None
         return Move(go, loc, inertia)
 

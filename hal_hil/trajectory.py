@@ -169,9 +169,18 @@ def segment_range(seg: LocationSegment) -> tuple[float, float]:
 
 
 def check_limits(tables: Sequence[Sequence[LocationSegment]],
-                 limits: Sequence[tuple[float, float]], names: Sequence[str]) -> None:
-    """Refuse tables that leave [L1, L2] anywhere; entering a warning track is allowed."""
+                 limits: Sequence[tuple[float, float]], names: Sequence[str],
+                 start: Sequence[float] | None = None,
+                 joints: Sequence[int] | None = None) -> None:
+    """Refuse tables that leave [L1, L2] anywhere; entering a warning track is allowed. Only
+    the ``joints`` that move are checked (default: all); a joint measured just outside a
+    limit where the move begins (a boom resting on its end stop) may start there, but not go
+    further out."""
     for j, (table, (lo, hi)) in enumerate(zip(tables, limits, strict=True)):
+        if joints is not None and j not in joints:
+            continue
+        if start is not None:
+            lo, hi = min(lo, start[j]), max(hi, start[j])
         eps = 1e-9 * (hi - lo)  # rounding of a move that starts or ends at a limit
         for i, seg in enumerate(table):
             a, b = segment_range(seg)

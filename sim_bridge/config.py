@@ -1,7 +1,9 @@
 """The rack's configuration (YAML): the model, the bus, and one drive per joint.
 
 Every error names the file, the key and the reason (``ConfigError``), so ``hal-sim`` can say in
-one line what is wrong. See ``configs/stanford_arm.yaml`` for the keys.
+one line what is wrong. See ``configs/stanford_arm.yaml`` for the keys (and
+``configs/stanford_arm_obstacle.yaml`` for ``obstacles:``, static boxes the plant adds to the
+model so that a guarded move has something to run into).
 """
 
 from __future__ import annotations
@@ -63,6 +65,19 @@ class JointConfig:
 
 
 @dataclass(frozen=True)
+class Obstacle:
+    """A static box in the world that the arm's links collide with (the plant adds it to the
+    model as a geom of class ``obstacle``). Position and half-extents in m, in the world
+    frame; the orientation as a unit quaternion (w, x, y, z), converted from ``euler`` here so
+    that the plant never depends on the model's ``<compiler angle>``."""
+
+    name: str
+    pos: tuple[float, ...]  # x, y, z
+    size: tuple[float, ...]  # half-extents hx, hy, hz
+    quat: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
 class RackConfig:
     path: Path
     model: Path
@@ -73,6 +88,7 @@ class RackConfig:
     master_node_id: int | None
     master_heartbeat_timeout_ms: int = 0
     joints: tuple[JointConfig, ...] = field(default_factory=tuple)
+    obstacles: tuple[Obstacle, ...] = ()
 
 
 def _get(d: dict, key: str, where: str, path: Path, kind: type | tuple, default: Any = ...,
@@ -97,13 +113,14 @@ NUM = (int, float)
 
 
 class _JointRanges:
-    """The model's joint ranges, loaded on first use (only ``initial_position`` needs them)."""
+    """The model, loaded on first use (only ``initial_position`` and ``obstacles`` need it:
+    a config without them loads without MuJoCo)."""
 
     def __init__(self, path: Path, model: Path) -> None:
         self.path, self.model_path = path, model
         self._model: Any = None
 
-    def of(self, joint: str, key: str) -> tuple[float, float]:
+    def model(self) -> Any:
         import mujoco
 
         if self._model is None:
@@ -112,7 +129,17 @@ class _JointRanges:
             except ValueError as exc:
                 raise ConfigError(self.path, "model", f"cannot load {self.model_path}: "
                                   f"{str(exc).splitlines()[0]}") from None
-        m = self._model
+        return self._model
+
+    def has_geom(self, name: str) -> bool:
+        import mujoco
+
+        return mujoco.mj_name2id(self.model(), mujoco.mjtObj.mjOBJ_GEOM, name) >= 0
+
+    def of(self, joint: str, key: str) -> tuple[float, float]:
+        import mujoco
+
+        m = self.model()
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)
         if jid < 0:
             raise ConfigError(self.path, key, f"no joint {joint!r} in {self.model_path}")
@@ -120,6 +147,68 @@ class _JointRanges:
             return -math.inf, math.inf
         lo, hi = m.jnt_range[jid]
         return float(lo), float(hi)
+
+
+def _vector(d: dict, key: str, where: str, path: Path, n: int, positive: bool = False
+            ) -> tuple[float, ...] | None:
+    """``d[key]`` as n finite numbers (None when absent)."""
+    if key not in d:
+        return None
+    v = d[key]
+    if not isinstance(v, list) or len(v) != n or not all(
+            isinstance(x, NUM) and not isinstance(x, bool) and math.isfinite(x) for x in v):
+        raise ConfigError(path, f"{where}{key}", f"must be a list of {n} numbers, got {v!r}")
+    if positive and not all(x > 0 for x in v):
+        raise ConfigError(path, f"{where}{key}", f"must all be positive, got {v!r}")
+    return tuple(float(x) for x in v)
+
+
+OBSTACLE_KEYS = ("name", "pos", "size", "euler", "quat")
+
+
+def _obstacles(raw: dict, path: Path, model: _JointRanges) -> tuple[Obstacle, ...]:
+    """``obstacles:``: a list of static boxes, each ``{name, pos, size, euler | quat}``."""
+    if raw.get("obstacles") is None:  # absent, or an empty ``obstacles:``
+        return ()
+    entries = _get(raw, "obstacles", "", path, list)
+    out: list[Obstacle] = []
+    for i, o in enumerate(entries):
+        w = f"obstacles[{i}]."
+        if not isinstance(o, dict):
+            raise ConfigError(path, f"obstacles[{i}]", f"must be a mapping, got {o!r}")
+        unknown = sorted(str(k) for k in o if k not in OBSTACLE_KEYS)
+        if unknown:
+            raise ConfigError(path, f"{w}{unknown[0]}",
+                              f"unknown key (expected {', '.join(OBSTACLE_KEYS)})")
+        name = _get(o, "name", w, path, str, check=lambda v: v.strip() != "",
+                    reason="must not be empty")
+        if any(ob.name == name for ob in out):
+            raise ConfigError(path, f"{w}name", f"obstacle {name!r} is named twice")
+        if model.has_geom(name):
+            raise ConfigError(path, f"{w}name",
+                              f"{name!r} is already a geom of {model.model_path.name}")
+        pos = _vector(o, "pos", w, path, 3)
+        size = _vector(o, "size", w, path, 3, positive=True)
+        if pos is None or size is None:
+            raise ConfigError(path, f"{w}{'pos' if pos is None else 'size'}", "missing")
+        euler, quat = _vector(o, "euler", w, path, 3), _vector(o, "quat", w, path, 4)
+        if euler is not None and quat is not None:
+            raise ConfigError(path, f"{w}quat", "give euler or quat, not both")
+        orientation = (1.0, 0.0, 0.0, 0.0)
+        if quat is not None:
+            norm = math.sqrt(sum(x * x for x in quat))
+            if norm < 1e-9:
+                raise ConfigError(path, f"{w}quat", f"must not be zero, got {list(quat)!r}")
+            orientation = tuple(x / norm for x in quat)
+        elif euler is not None:
+            import mujoco
+            import numpy as np
+
+            q = np.zeros(4)
+            mujoco.mju_euler2Quat(q, np.array(euler), "xyz")  # MuJoCo's default eulerseq
+            orientation = tuple(float(x) for x in q)
+        out.append(Obstacle(name, pos, size, orientation))
+    return tuple(out)
 
 
 def load_rack_config(path: str | Path) -> RackConfig:
@@ -210,4 +299,4 @@ def load_rack_config(path: str | Path) -> RackConfig:
     return RackConfig(path=path, model=model, servo_period_us=servo, bitrate=bitrate,
                       sync_period_us=sync, sync_timeout_periods=float(timeout),
                       master_node_id=master, master_heartbeat_timeout_ms=hb_timeout,
-                      joints=tuple(joints))
+                      joints=tuple(joints), obstacles=_obstacles(raw, path, ranges))

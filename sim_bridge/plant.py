@@ -7,6 +7,11 @@ joint's Coulomb friction: while it is applied the joint's ``frictionloss`` is ra
 brake's holding torque, so the joint locks against any load below it and slips above it; when
 released the model's own friction returns. :meth:`MujocoPlant.step` advances the physics at the
 model's timestep.
+
+Obstacles (a rack config's ``obstacles:``) are added to the model as static boxes in the world
+when the plant loads, through MuJoCo's model-editing API (``MjSpec``), with the model's default
+class ``obstacle`` (its contact bits and softness): the MJCF on disk stays the arm alone, which
+is also what the host loads for its inverse dynamics.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from sim_bridge.config import Obstacle
 
 
 def _quiet_timers_where_clocks_are_slow() -> None:
@@ -45,6 +52,42 @@ class JointSpec:
     counts_per_unit: float
     brake_holding: float
     initial_position: float = 0.0
+
+
+def load_model(model_path: str | Path, obstacles: Sequence[Obstacle] = ()) -> mujoco.MjModel:
+    """The model, with each obstacle as a static box geom of the world body.
+
+    Without obstacles the file is loaded as it is (the very model the host loads). A model
+    without an ``obstacle`` default class gets boxes that collide with every geom whose
+    contype or conaffinity has bit 1 (MuJoCo's default for geoms)."""
+    if not obstacles:
+        return mujoco.MjModel.from_xml_path(str(model_path))
+    spec = mujoco.MjSpec.from_file(str(model_path))
+    default = spec.find_default("obstacle")
+    for ob in obstacles:
+        geom = spec.worldbody.add_geom(default=default, name=ob.name,
+                                       type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(ob.pos),
+                                       quat=list(ob.quat), size=list(ob.size))
+        if default is None:
+            geom.contype, geom.conaffinity = 1, 1
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        raise ValueError(f"{model_path} with obstacles: {str(exc).splitlines()[0]}") from None
+
+
+def geom_label(model: mujoco.MjModel, geom: int) -> str:
+    """A geom's name, else its body's (the links' geoms are unnamed: "boom", "tool", ...)."""
+    return model.geom(geom).name or model.body(model.geom_bodyid[geom]).name
+
+
+def contacts(model: mujoco.MjModel, data: mujoco.MjData) -> list[tuple[str, str, float]]:
+    """The active contacts: (the static geom's label, the other's, penetration depth in m)."""
+    out = []
+    for c in data.contact[:data.ncon]:
+        g1, g2 = sorted((int(c.geom1), int(c.geom2)), key=lambda g: model.geom_bodyid[g])
+        out.append((geom_label(model, g1), geom_label(model, g2), -float(c.dist)))
+    return out
 
 
 class MujocoJointPort:
@@ -79,9 +122,11 @@ class MujocoJointPort:
 
 
 class MujocoPlant:
-    def __init__(self, model_path: str | Path, joints: Sequence[JointSpec]) -> None:
-        self.model = mujoco.MjModel.from_xml_path(str(model_path))
+    def __init__(self, model_path: str | Path, joints: Sequence[JointSpec],
+                 obstacles: Sequence[Obstacle] = ()) -> None:
+        self.model = load_model(model_path, obstacles)
         self.data = mujoco.MjData(self.model)
+        self.obstacles = tuple(obstacles)
         self.specs = list(joints)
         self.timestep = float(self.model.opt.timestep)
         self.joint_ids: list[int] = []
@@ -107,6 +152,10 @@ class MujocoPlant:
         for jid, spec in zip(self.joint_ids, self.specs, strict=True):
             self.data.qpos[self.model.jnt_qposadr[jid]] = spec.initial_position
         mujoco.mj_forward(self.model, self.data)
+        if self.data.ncon:  # an arm starting inside an obstacle would be thrown out of it
+            a, b, depth = max(contacts(self.model, self.data), key=lambda c: c[2])
+            raise ValueError(f"{model_path}: {a} and {b} overlap by {depth * 1000:.1f} mm "
+                             f"in the initial pose")
 
     def is_prismatic(self, index: int) -> bool:
         return self.model.jnt_type[self.joint_ids[index]] == mujoco.mjtJoint.mjJNT_SLIDE

@@ -74,7 +74,7 @@ class Rack:
         specs = []
         for jc in config.joints:
             specs.append(JointSpec(jc.name, 1.0, jc.brake.holding, jc.initial_position))
-        self.plant = MujocoPlant(config.model, specs)
+        self.plant = MujocoPlant(config.model, specs, obstacles=config.obstacles)
         self.nodes: list[ServoNode] = []
         for i, jc in enumerate(config.joints):
             prismatic = self.plant.is_prismatic(i)

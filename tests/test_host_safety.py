@@ -156,7 +156,7 @@ def test_a_failed_move_stops_every_drive_and_exits_1(tmp_path, capsys):
         "mode: csp, drive: *sim}\n  - {name: j2",
         "mode: csp,\n     drive: {position_window: 1.0e-9}}\n  - {name: j2", 1)
     log = tmp_path / "run.log"
-    assert main(["--config", str(copy_configs(tmp_path, text)), "--duration", "0.3",
+    assert main(["--config", str(copy_configs(tmp_path, text)),
                  "--candump", str(log)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "j1_waist" in err[0], err

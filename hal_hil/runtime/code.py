@@ -131,7 +131,7 @@ def show_expr(x: Expr) -> str:
         return f"{x[1]:g}"
     if kind == "str":
         return repr(x[1])
-    if kind == "var":
+    if kind in ("var", "joint"):
         return x[1]
     if kind == "bin":
         return f"({show_expr(x[2])} {x[1]} {show_expr(x[3])})"

@@ -26,14 +26,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from hal_hil.clock import HostTimeoutError
-from hal_hil.joint_drivers import ERROR, MoveError, status_text
+from hal_hil.joint_drivers import ERROR, STOPPED, MoveError, status_text
 from hal_hil.motion import Device, MotionRuntime, Move
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.expressions import ProgramError, evaluate
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
 from hal_hil.runtime.scheduler import EVENT_WAIT, Onid, Process, Scheduler
-from hal_hil.trajectory import GoTable, Via, plan_at
+from hal_hil.trajectory import GoTable, TrajectoryError, Via, plan_at
 
 
 @dataclass(eq=False)
@@ -54,6 +54,10 @@ class Running:
 class ProgramRuntime:
     """Runs one :class:`Code` on a running :class:`MotionRuntime`; ``run`` returns when the
     program's root process has terminated and its devices are terminated."""
+
+    # a joint still not finished this long after its move's planned end (not settling in its
+    # position window, a drive that stopped answering) ends in ERROR and its device stops
+    settle_timeout_s = 5.0
 
     def __init__(self, code: Code, motion: MotionRuntime,
                  out: Callable[[str], None] = print) -> None:
@@ -146,8 +150,8 @@ class ProgramRuntime:
             thens.append(v.then)
         mask = sum(1 << self.joint_index[n] for n in group)
         try:
-            prepared = self.motion.prepare_move(GoTable(tuple(here), tuple(vias)))
-        except MoveError as exc:
+            prepared = self.motion.prepare_move(GoTable(tuple(here), tuple(vias)), mask)
+        except (MoveError, TrajectoryError) as exc:
             raise ProgramError(str(exc)) from None
         self.prepared[move] = (prepared, mask, times, thens)
 
@@ -199,6 +203,7 @@ class ProgramRuntime:
             if k == r.device.start_sync:
                 r.started_at = self.clock.now()
             self._then_points(r, k)
+            self._overdue(r)
             dev = r.device
             if not r.terminating and dev.finished:
                 r.terminating = True
@@ -229,6 +234,21 @@ class ProgramRuntime:
                 r.fired.add(i)
                 if r.thens[i] is not None:
                     self.posted.append(("then", r, i))
+
+    def _overdue(self, r: Running) -> None:
+        if r.terminating or r.started_at is None or r.device.finished:
+            return
+        late = self.clock.now() - r.started_at - r.via_times[-1]
+        if late <= self.settle_timeout_s:
+            return
+        r.device.stopped_by = r.device.stopped_by or "a joint did not finish"
+        for d in r.device.drivers:
+            if d.running:
+                r.device.failures[d.link.cfg.name] = (
+                    f"not finished {self.settle_timeout_s:g} s after the move's end: "
+                    f"{d.progress()}")
+                d.stop()  # quick stop
+                d.status = (d.status & ~STOPPED) | ERROR
 
     def _fired(self, w: Watch) -> None:
         if w.spec.stop is not None:

@@ -88,7 +88,10 @@ def words(frames, can_id: int, since: float = 0.0) -> list[tuple[float, int]]:
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_stops_every_drive_within_a_second(tmp_path, sig, code):
     rig = Rig(tmp_path, "stanford_arm.yaml")
-    host = rig.hal_hil(robot_config(tmp_path, "robot.yaml"), "--duration", "3")
+    program = tmp_path / "long.al"
+    program.write_text("MOVE ARM TO (0.3 rad, 0.2 rad, 0.1 m, 0.4 rad, -0.3 rad, 0.5 rad)\n"
+                       "  WITH DURATION = 3 s;\n")
+    host = rig.hal_hil(robot_config(tmp_path, "robot.yaml"), "run", str(program))
     try:
         out = []
         deadline = time.monotonic() + 60
@@ -121,7 +124,7 @@ def test_a_signal_stops_every_drive_within_a_second(tmp_path, sig, code):
 
 def test_hal_hil_drives_plain_cia402_drives_served_by_hal_sim(tmp_path):
     rig = Rig(tmp_path, "stanford_arm_plain.yaml")
-    host = rig.hal_hil(robot_config(tmp_path, "robot_plain.yaml"), "--duration", "1")
+    host = rig.hal_hil(robot_config(tmp_path, "robot_plain.yaml"))  # the bundled example
     try:
         out, err = host.communicate(timeout=120)
     finally:

@@ -1,0 +1,362 @@
+"""The motion-language compiler: a program's text -> interpretable :class:`Code`.
+
+It checks what the runtime cannot afford to find out half-way through a motion: names, the
+number of coordinates of a goal, units and dimensions, constant goals beyond a joint's limits,
+moves without a duration. Statements are compiled in source order (so "declared before use" and
+"a variable's dimension is fixed by its first value" mean what they say), but code that runs as
+a process of its own (a COBEGIN branch, THEN code, a monitor's conclusion) is laid out after the
+code that sprouts it: each such chunk is built in its own buffer and the buffers are
+concatenated, the root process first (``Code.entry`` 0), then the chunks in the order they were
+opened. No JUMP around in-line code is needed.
+
+Every block (the program, BEGIN...END, a branch, THEN code, a conclusion) ends with a DISABLE of
+each monitor declared in it (the seed: "at the end of a block, the compiler includes code to
+disable all on-monitors within that block") and a WAIT, so that the conclusions the block's
+monitors started finish before the block is left; a process then TERMINATEs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hal_hil.config import JointConfig
+from hal_hil.language import syntax as syn
+from hal_hil.language import units as u
+from hal_hil.language.syntax import Block, CompileError, Ident, Name, Pos, Stmt
+from hal_hil.runtime.code import Builder, Code, MonitorSpec, MoveSpec, ViaSpec
+
+_ARTICLE = {"joint": "a joint", "group": "a group", "event": "an event",
+            "variable": "a variable", "monitor": "a monitor"}
+
+
+@dataclass(frozen=True)
+class _Decl:
+    kind: str
+    canon: str  # the spelling the declaration used (names are case-insensitive)
+    where: str  # for "already declared" messages
+    index: int = -1  # event or monitor index
+
+
+class _Compiler(u.ExpressionChecker):
+    def __init__(self, source: str, joints: Sequence[JointConfig]) -> None:
+        self.source = source
+        self.b = Builder(source)
+        self.joints = {j.name: j for j in joints}
+        self.names: dict[str, _Decl] = {}
+        self.dims: dict[str, u.Dim | None] = {}  # variable -> dimension (None: not yet known)
+        self.buffers: list[list[Any]] = [[]]  # str: a label; tuple: (op, args, pos)
+        self.buf = self.buffers[0]
+        for j in joints:
+            self.names[j.name.lower()] = _Decl("joint", j.name, "as a joint of the robot")
+            self.b.group(j.name, (j.name,))
+        self.names["arm"] = _Decl("group", "ARM", "as the group of all the robot's joints")
+        self.b.group("ARM", tuple(j.name for j in joints))
+
+    # ---- plumbing ------------------------------------------------------------------------
+    def err(self, pos: Pos, reason: str) -> CompileError:
+        return CompileError(self.source, pos[0], pos[1], reason)
+
+    def emit(self, op: str, *args: Any, pos: Pos) -> None:
+        self.buf.append((op, args, pos))
+
+    def place(self, label: str) -> None:
+        self.buf.append(label)
+
+    def chunk(self, stem: str, body: Stmt | Sequence[Stmt], end: Pos, group: str | None) -> str:
+        """Code for a new process (at a fresh label, laid out later): a block, TERMINATE."""
+        label = self.b.fresh(stem)
+        saved, self.buf = self.buf, [label]
+        self.buffers.append(self.buf)
+        if isinstance(body, Block):
+            body, end = body.body, body.end
+        self.block(body if isinstance(body, Sequence) else (body,), end, group)
+        self.emit("TERMINATE", pos=end)
+        self.buf = saved
+        return label
+
+    def build(self) -> Code:
+        for buf in self.buffers:
+            for item in buf:
+                if isinstance(item, str):
+                    self.b.label(item)
+                else:
+                    self.b.emit(item[0], *item[1], pos=item[2])
+        return self.b.build()
+
+    # ---- names ---------------------------------------------------------------------------
+    def declare(self, ident: Ident, kind: str, index: int = -1) -> _Decl:
+        if ident.name.upper() in syn.KEYWORDS:
+            raise self.err(ident.pos, f"'{ident.name}' is a keyword, not a name")
+        old = self.names.get(ident.name.lower())
+        if old is not None:
+            raise self.err(ident.pos, f"'{ident.name}' is already declared {old.where}")
+        where = f"as {_ARTICLE[kind]} at {ident.pos[0]}:{ident.pos[1]}"
+        decl = self.names[ident.name.lower()] = _Decl(kind, ident.name, where, index)
+        return decl
+
+    def lookup(self, ident: Ident | Name, kind: str) -> _Decl:
+        name = ident.name
+        decl = self.names.get(name.lower())
+        ok = {"group": ("group", "joint")}.get(kind, (kind,))
+        if decl is None:
+            raise self.err(ident.pos, f"unknown {kind} '{name}'")
+        if decl.kind not in ok:
+            hint = f"; THETA({decl.canon}) is its position" if decl.kind == "joint" else ""
+            raise self.err(ident.pos, f"'{name}' is {_ARTICLE[decl.kind]}, "
+                                      f"not {_ARTICLE[kind]}{hint}")
+        return decl
+
+    def group_of(self, ident: Ident) -> str:
+        return self.lookup(ident, "group").canon
+
+    def variable(self, e: Name) -> tuple[str, u.Dim]:
+        name = self.lookup(e, "variable").canon
+        dim = self.dims[name]
+        if dim is None:  # never given a value: a plain number from now on
+            dim = self.dims[name] = u.NONE
+        return name, dim
+
+    def joint(self, e: Name) -> JointConfig:
+        return self.joints[self.lookup(e, "joint").canon]
+
+    # ---- blocks and statements -----------------------------------------------------------
+    def program(self, stmts: Sequence[Stmt], end: Pos) -> Code:
+        self.block(stmts, end, None)
+        self.emit("TERMINATE", pos=end)
+        return self.build()
+
+    def block(self, stmts: Sequence[Stmt], end: Pos, group: str | None) -> None:
+        declared: list[int] = []
+        for s in stmts:
+            self.stmt(s, group, declared)
+        for k in declared:
+            self.emit("DISABLE", k, pos=end)
+        self.emit("WAIT", pos=end)
+
+    def stmt(self, s: Stmt, group: str | None, declared: list[int]) -> None:
+        """One statement; ``group`` is the enclosing move's (bare STOP), ``declared`` collects
+        the enclosing block's monitors."""
+        p = s.pos
+        if isinstance(s, syn.GroupDecl):
+            self.group_decl(s)
+        elif isinstance(s, syn.EventDecl):
+            for ident in s.names:
+                self.declare(ident, "event", self.b.event(ident.name))
+        elif isinstance(s, syn.ScalarDecl):
+            for ident, value in s.items:
+                self.scalar(ident, value)
+        elif isinstance(s, syn.MonitorDecl):
+            k = self.b.monitor(MonitorSpec(s.name.name, ("num", 0.0)))
+            self.declare(s.name, "monitor", k)
+            self.monitor(k, s.name.name, s.on, None, p)
+            declared.append(k)
+        elif isinstance(s, syn.Switch):
+            k = self.lookup(s.name, "monitor").index
+            self.emit("RUN_ENABLE" if s.enable else "DISABLE", k, pos=p)
+        elif isinstance(s, syn.Move):
+            self.move(s)
+        elif isinstance(s, syn.EventStmt):
+            e = self.lookup(s.event, "event").index
+            self.emit("SIGNAL" if s.signal else "WAIT_EVENT", e, pos=p)
+        elif isinstance(s, syn.Stop):
+            self.emit("STOP", self.stop_group(s, group), pos=p)
+        elif isinstance(s, syn.Pause):
+            self.emit("PAUSE", self.time(s.seconds, "a PAUSE", zero=True).tree, pos=p)
+        elif isinstance(s, syn.Assign):
+            self.assign(s)
+        elif isinstance(s, syn.If):
+            self.if_stmt(s, group, declared)
+        elif isinstance(s, syn.While):
+            top, done = self.b.fresh("while"), self.b.fresh("endwhile")
+            self.place(top)
+            self.emit("JUMP_IF_NOT", self.condition(s.condition).tree, done, pos=p)
+            self.stmt(s.body, group, declared)
+            self.emit("JUMP", top, pos=p)
+            self.place(done)
+        elif isinstance(s, syn.Print):
+            self.emit("PRINT", tuple(("str", x.value) if isinstance(x, syn.Str) else
+                                     self.expr(x).tree for x in s.items), pos=p)
+        elif isinstance(s, Block):
+            self.block(s.body, s.end, group)
+        elif isinstance(s, syn.Cobegin):
+            for branch in s.branches:
+                self.emit("SPROUT", self.chunk("cobegin", branch, branch.pos, group),
+                          pos=branch.pos)
+            self.emit("WAIT", pos=s.end)
+        else:  # pragma: no cover - the grammar has no other statement
+            raise self.err(p, f"cannot compile {type(s).__name__}")
+
+    def group_decl(self, s: syn.GroupDecl) -> None:
+        joints: list[str] = []
+        for m in s.members:
+            for j in self.b.code.groups[self.group_of(m)]:
+                if j in joints:
+                    raise self.err(m.pos, f"{j} is in GROUP {s.name.name} twice")
+                joints.append(j)
+        self.declare(s.name, "group")
+        self.b.group(s.name.name, tuple(joints))
+
+    def scalar(self, ident: Ident, value: syn.Expr | None) -> None:
+        self.declare(ident, "variable")
+        if value is None:
+            self.dims[ident.name] = None
+            self.b.variable(ident.name, 0.0)
+            return
+        v = self.expr(value)
+        if v.const is None:
+            raise self.err(value.pos, f"the value of SCALAR {ident.name} must be a constant "
+                                      f"(it is set before the program runs); assign "
+                                      f"{ident.name} = {value.text} in a statement instead")
+        self.dims[ident.name] = v.dim
+        self.b.variable(ident.name, v.const)
+
+    def assign(self, s: syn.Assign) -> None:
+        name = self.lookup(s.name, "variable").canon
+        v = self.expr(s.value)
+        had = self.dims[name]
+        if had is None:
+            self.dims[name] = v.dim
+        elif had != v.dim:
+            raise self.err(s.value.pos, f"{name} holds {u.dim_name(had)} (its first value), so it "
+                                        f"cannot be given {u.dim_name(v.dim)} ({s.value.text})")
+        self.emit("ASSIGN", name, v.tree, pos=s.pos)
+
+    def if_stmt(self, s: syn.If, group: str | None, declared: list[int]) -> None:
+        cond = self.condition(s.condition).tree
+        done = self.b.fresh("endif")
+        if s.otherwise is None:
+            self.emit("JUMP_IF_NOT", cond, done, pos=s.pos)
+            self.stmt(s.then, group, declared)
+        else:
+            other = self.b.fresh("else")
+            self.emit("JUMP_IF_NOT", cond, other, pos=s.pos)
+            self.stmt(s.then, group, declared)
+            self.emit("JUMP", done, pos=s.pos)
+            self.place(other)
+            self.stmt(s.otherwise, group, declared)
+        self.place(done)
+
+    def stop_group(self, s: syn.Stop, group: str | None) -> str:
+        if s.group is not None:
+            return self.group_of(s.group)
+        if group is None:
+            raise self.err(s.pos, "STOP needs a group here (a bare STOP only means the move's "
+                                  "own group inside a move's ON or THEN clause)")
+        return group
+
+    # ---- motions and monitors ------------------------------------------------------------
+    def move(self, s: syn.Move) -> None:
+        group = self.group_of(s.group)
+        joints = [self.joints[j] for j in self.b.code.groups[group]]
+        vias: list[ViaSpec] = []
+        totals: list[tuple[syn.WithDuration, u.Val]] = []
+        ons: list[int] = []
+        goal = self.point(s.goal, "goal", group, joints)
+        durations: list[tuple[syn.Point, u.Val | None]] = [(s.goal, goal[1])]
+        for c in s.clauses:
+            if isinstance(c, syn.Point):
+                spec, dur = self.point(c, "via", group, joints)
+                vias.append(spec)
+                durations.insert(-1, (c, dur))
+            elif isinstance(c, syn.WithDuration):
+                if totals:
+                    raise self.err(c.pos, "WITH DURATION is given twice")
+                totals.append((c, self.time(c.value)))
+            else:
+                k = self.b.monitor(MonitorSpec("", ("num", 0.0)))
+                self.monitor(k, f"on@{c.pos[0]}:{c.pos[1]}", c, group, c.pos)
+                ons.append(k)
+        self.check_durations(s, durations, totals[0] if totals else None)
+        m = self.b.move(MoveSpec(group, (*vias, goal[0]),
+                                 totals[0][1].tree if totals else None, s.pos))
+        self.emit("PREPARE_MOVE", m, pos=s.pos)
+        for k in ons:
+            self.emit("WAIT_ENABLE", k, pos=s.pos)
+        self.emit("START_MOVE", m, pos=s.pos)
+        self.emit("WAIT", pos=s.pos)
+
+    def point(self, p: syn.Point, kind: str, group: str,
+              joints: Sequence[JointConfig]) -> tuple[ViaSpec, u.Val | None]:
+        if len(p.coords) != len(joints):
+            n = len(joints)
+            raise self.err(p.pos, f"group {group} has {n} joint{'s' * (n != 1)} "
+                                  f"({', '.join(j.name for j in joints)}), but the {kind} "
+                                  f"gives {len(p.coords)} coordinate{'s' * (len(p.coords) != 1)}")
+        coords = tuple(self.coordinate(c, j, kind).tree for c, j in zip(p.coords, joints,
+                                                                          strict=True))
+        dur = self.time(p.duration) if p.duration is not None else None
+        then = self.chunk("then", p.then, p.then.pos, group) if p.then is not None else None
+        return ViaSpec(coords, dur.tree if dur else None, then, p.pos), dur
+
+    def coordinate(self, c: syn.Expr, j: JointConfig, kind: str) -> u.Val:
+        v = self.expr(c)
+        need = u.LENGTH if j.prismatic else u.ANGLE
+        if v.dim != need:
+            what = (c.text if isinstance(c, syn.Num) and c.unit
+                    else f"{c.text} ({u.dim_name(v.dim)})")
+            raise self.err(c.pos, f"{what} given for {'prismatic' if j.prismatic else 'revolute'}"
+                                  f" joint {j.name}, which needs {u.dim_name(need)}")
+        lo, hi = j.limits
+        if v.const is not None and not lo <= v.const <= hi:
+            limit = hi if v.const > hi else lo
+            raise self.err(c.pos, f"{j.name} {kind} {u.show_plain(v.const, v.shown, need)} is "
+                                  f"beyond its limit {u.show(limit, v.shown, need)}")
+        return v
+
+    def check_durations(self, s: syn.Move, segments: list[tuple[syn.Point, u.Val | None]],
+                        total: tuple[syn.WithDuration, u.Val] | None) -> None:
+        """A duration for every segment, from its WHERE or shared out of WITH DURATION; with
+        constants, the WHEREs must fit in the WITH."""
+        given = [d for _, d in segments if d is not None]
+        if total is None:
+            if not given:
+                raise self.err(s.pos, "a move needs a DURATION (WITH DURATION = t, or WHERE "
+                                      "DURATION = t for each of its segments)")
+            for p, d in segments:
+                if d is None:
+                    raise self.err(p.pos, "this segment has no WHERE DURATION and the move no "
+                                          "WITH DURATION to share out")
+            return
+        clause, t = total
+        if t.const is None or any(d.const is None for d in given) or not given:
+            return
+        spent = sum(d.const for d in given)  # type: ignore[misc]
+        if len(given) == len(segments) and abs(spent - t.const) > 1e-9:
+            raise self.err(clause.pos, f"the segments' WHERE DURATIONs add up to {spent:g} s, "
+                                       f"but WITH DURATION is {t.const:g} s")
+        if len(given) < len(segments) and spent >= t.const:
+            raise self.err(clause.pos, f"the WHERE DURATIONs ({spent:g} s) leave nothing of "
+                                       f"WITH DURATION = {t.const:g} s for the other segments")
+
+    def monitor(self, k: int, name: str, on: syn.OnClause, group: str | None, pos: Pos) -> None:
+        """Monitor k: a leading STOP is its immediate action, the rest its conclusion."""
+        cond = self.condition(on.condition)
+        every = None
+        if on.every is not None:
+            v = self.time(on.every, "an EVERY interval")
+            if v.const is None:
+                raise self.err(on.every.pos, f"EVERY needs a constant time, not {on.every.text}")
+            every = v.const
+        body, end = ((on.body.body, on.body.end) if isinstance(on.body, Block)
+                     else ((on.body,), on.body.pos))
+        stop = None
+        if body and isinstance(body[0], syn.Stop):
+            stop, body = self.stop_group(body[0], group), body[1:]
+        conclusion = self.chunk("conclusion", body, end, group) if body else None
+        self.b.code.monitors[k] = MonitorSpec(name, cond.tree, every, stop, conclusion, pos)
+
+
+def compile_program(text: str, source: str, joints: Sequence[JointConfig]) -> Code:
+    """Compile a program's text for a robot with these joints (``Code.source`` = source).
+
+    Raises ``CompileError`` (``file:line:column: reason``) for anything malformed."""
+    program = syn.parse(text, source)
+    return _Compiler(source, joints).program(program.body, program.end)
+
+
+def compile_file(path: str | Path, joints: Sequence[JointConfig]) -> Code:
+    """Compile a program file; its path as given names it in errors and ``Code.source``."""
+    return compile_program(Path(path).read_text(), str(path), joints)
