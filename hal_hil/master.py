@@ -84,6 +84,9 @@ class Master:
         self.on_lost: Callable[[JointLink], None] | None = None
         # called after SYNC k went out, to send what the drives latch at SYNC k + 1
         self.on_sync: list[Callable[[int], None]] = []
+        # called once every drive's TPDOs for SYNC k are in (never, for a SYNC after which
+        # one of them stayed silent): the freshest moment to judge what the drives report
+        self.on_feedback: list[Callable[[int], None]] = []
         self.sync_count = 0
         self._tpdos_since_sync = 0  # TPDOs received since the last SYNC (a full round wakes)
         self._cancels: list[Callable[[], None]] = []
@@ -155,6 +158,8 @@ class Master:
             link.received(pdo, values)
         self._tpdos_since_sync += 1
         if self._tpdos_since_sync == len(self._tpdo):  # every drive has reported this SYNC
+            for fn in self.on_feedback:
+                fn(self.sync_count)
             self.clock.changed()
 
     def _mark_lost(self, link: JointLink) -> None:

@@ -76,6 +76,7 @@ class Device:
     errors: dict[str, int] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)  # joint -> why it cannot go on
     voltage_off: set[str] = field(default_factory=set)  # joints sent disable voltage
+    final: dict[str, int] | None = None  # the status when it was terminated
 
     @property
     def jcount(self) -> int:
@@ -86,6 +87,9 @@ class Device:
         return sum(1 for d in self.drivers if d.status & RUNNING)
 
     def status(self) -> dict[str, int]:
+        """Per joint; frozen at termination (the joints' drivers serve the next device)."""
+        if self.final is not None:
+            return dict(self.final)
         return {d.link.cfg.name: d.status for d in self.drivers}
 
     @property
@@ -362,6 +366,7 @@ class MotionRuntime:
     def end_termination(self, device: Device) -> dict[str, float]:
         """The joints are free for another device; their resting points are determined."""
         rest = {d.link.cfg.name: d.link.estimator.mark_resting_point() for d in device.drivers}
+        device.final = device.status()
         if device in self.devices:
             self.devices.remove(device)
         return rest

@@ -82,8 +82,8 @@ class Interpreter:
                     if sched.wait(p):
                         return "wait"
                 elif op == "WAIT_ENABLE":
-                    m.monitor_owner(self.onids[a[0]], p)
-                    sched.wait_enable(p, self.onids[a[0]])
+                    if sched.wait_enable(p, self.onids[a[0]]):
+                        m.monitor_owner(self.onids[a[0]], p)
                 elif op == "RUN_ENABLE":
                     m.monitor_owner(self.onids[a[0]], p)
                     sched.run_enable(self.onids[a[0]])
@@ -111,7 +111,7 @@ class Interpreter:
                 if text.startswith(code.source + ":"):
                     raise
                 raise ProgramError(f"{code.where(pc)}: {text}") from None
-            except (SchedulerError, ValueError, ArithmeticError, KeyError) as exc:
+            except (SchedulerError, ValueError, ArithmeticError, LookupError, TypeError) as exc:
                 raise ProgramError(f"{code.where(pc)}: {exc}") from None
 
     # the machine's variables, for expressions

@@ -81,7 +81,9 @@ class ProgramRuntime:
         self.failures: list[str] = []  # what failed at run time (ERROR joints, lost drives)
         self.t0 = self.clock.now()
         self.joint_index = {n: i for i, n in enumerate(motion.names)}
+        self._checked = 0  # the last SYNC whose feedback the monitors were checked on
         m.on_sync.append(self._servo_level)
+        m.on_feedback.append(self._check_monitors)
 
     # ---- the environment of expressions -------------------------------------------------------
     def variable(self, name: str) -> float:
@@ -213,11 +215,18 @@ class ProgramRuntime:
                 self.motion.end_termination(dev)
                 self.running.remove(r)
                 self.posted.append(("device", r))
-        with self._lock:
-            self.monitors.check(self.now(), self)
+        if self._checked < k - 1:  # SYNC k - 1's feedback never completed (a silent drive)
+            self._check_monitors(k - 1)
         now = self.clock.now()
         while self.timers and self.timers[0][0] <= now + 1e-9:
             self.posted.append(("resume", heapq.heappop(self.timers)[2]))
+
+    def _check_monitors(self, k: int) -> None:
+        """As soon as every drive has reported for SYNC k (else at SYNC k + 1): a monitor
+        that fires stops its group before the next SYNC goes out."""
+        self._checked = k
+        with self._lock:
+            self.monitors.check(self.now(), self)
 
     def _then_points(self, r: Running, k: int) -> None:
         if r.terminating:

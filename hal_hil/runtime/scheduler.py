@@ -10,10 +10,13 @@ Two readings of the seed made explicit:
 
 * The seed's WAIT_ENABLE tests ``ONID:NEXT(MON) = NULL`` to mean "not yet on a wait-on list",
   but the last element of a list also has NEXT = NULL; here membership is its own flag, so a
-  monitor joins a process's wait-ons once ("WAIT_ENABLE adds one to WAITONS once").
+  monitor joins a process's wait-ons once ("WAIT_ENABLE adds one to WAITONS once"); a
+  process that terminates gives its wait-ons up (the seed leaves them chained to a dead
+  record, and no later WAIT_ENABLE could list them again).
 * TERMINATE of a process with live dependents is the seed's error "active process depends on
-  block being exited" (there followed by a WAIT that never returns); here it raises
-  :class:`SchedulerError`, and the process stays as it was.
+  block being exited" (there the process reports it, waits for its dependents and then
+  terminates); here it raises :class:`SchedulerError`, and the process stays as it was: a
+  program with that error is stopped.
 
 A **device** started by START_MOVE is a dependent like a sprouted process (``adopt``): it is
 counted in its mother's DEPENDENTS, never queued, and ``terminate``\\ d when its last joint has
@@ -125,6 +128,9 @@ class Scheduler:
                                  f"({p.dependents} dependent{'s' * (p.dependents > 1)} alive)")
         p.alive = False
         self.live.pop(p.pid, None)
+        for onid in p.waitons:
+            onid.listed = False
+        p.waitons = []
         self.trace.append(("terminate", p.pid))
         if self.current is p:
             self.current = None
@@ -155,11 +161,13 @@ class Scheduler:
             self.current = None
         return True
 
-    def wait_enable(self, p: Process, onid: Onid) -> None:
-        """``onid`` joins ``p``'s wait-ons (at the head), once."""
+    def wait_enable(self, p: Process, onid: Onid) -> bool:
+        """``onid`` joins ``p``'s wait-ons (at the head), once; True when it is on ``p``'s
+        list now (False: another process's wait-ons hold it)."""
         if not onid.listed:
             onid.listed = True
             p.waitons.insert(0, onid)
+        return onid in p.waitons
 
     def run_enable(self, onid: Onid) -> None:
         if onid.status & ENABLE:
