@@ -8,6 +8,7 @@ bus:
   sync_timeout_periods: 3      # SYNC missing this many periods: SYNC lost
 master_node_id: 127            # the host whose heartbeat the drives watch (0x1016:01)
 master_heartbeat_timeout_ms: 500  # missing this long (after a first one): fault per 0x6007
+# obstacles: none here (static boxes in the scene: see stanford_arm_obstacle.yaml for the key)
 joints:
   - name: j1_waist
     node_id: 1

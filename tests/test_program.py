@@ -212,3 +212,23 @@ def test_deadlock_and_terminate_with_dependents_name_the_place():
     with pytest.raises(ProgramError, match=r"test\.al:2:1: active process depends on block "
                                            r"being exited"):
         run(b.build())
+
+
+def test_a_run_type_monitor_on_an_event_fires_without_taking_the_signal():
+    from hal_hil.config import load_robot_config
+    from hal_hil.language import compile_program
+
+    text = """EVENT go;
+MONITOR seen: ON SIGNALS(go) > 0 DO PRINT "monitor saw go at", SIGNALS(go);
+ENABLE seen;
+PAUSE 0.1 s;
+SIGNAL go;
+PAUSE 0.1 s;
+WAIT go;
+PRINT "took it, left", SIGNALS(go);
+"""
+    joints = load_robot_config(CONFIGS / "robot.yaml").joints
+    _, lines = run(compile_program(text, "ev.al", joints))
+    prints = [x for x in lines if not x.startswith("[")]
+    assert prints == ["monitor saw go at 1", "took it, left 0"]
+    assert any("monitor seen fired" in x for x in lines)

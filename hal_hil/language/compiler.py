@@ -122,6 +122,9 @@ class _Compiler(u.ExpressionChecker):
     def joint(self, e: Name) -> JointConfig:
         return self.joints[self.lookup(e, "joint").canon]
 
+    def event(self, e: Name) -> int:
+        return self.lookup(e, "event").index
+
     # ---- blocks and statements -----------------------------------------------------------
     def program(self, stmts: Sequence[Stmt], end: Pos) -> Code:
         self.block(stmts, end, None)

@@ -127,6 +127,9 @@ class _Constant:
     def now(self) -> float:
         raise AssertionError("TIME")
 
+    def signals(self, event: int) -> int:
+        raise AssertionError("SIGNALS")
+
 
 _COMPARE = {"<", "<=", ">", ">=", "==", "!="}
 
@@ -142,6 +145,10 @@ class ExpressionChecker:
         raise NotImplementedError
 
     def joint(self, e: Name) -> JointLike:
+        raise NotImplementedError
+
+    def event(self, e: Name) -> int:
+        """The index of a declared event (the compiler's)."""
         raise NotImplementedError
 
     def time(self, e: Expr, what: str = "a DURATION", zero: bool = False) -> Val:
@@ -229,13 +236,17 @@ class ExpressionChecker:
             dim = {"THETA": base, "ERROR": base, "VELOCITY": div(base, TIME),
                    "TORQUE": FORCE if j.prismatic else TORQUE}[fn]
             return Val(("call", fn, (("joint", j.name),)), dim)
+        if fn == "SIGNALS":
+            if len(args) != 1 or not isinstance(args[0], Name):
+                raise self.err(e.pos, "SIGNALS takes one event, as in SIGNALS(ready)")
+            return Val(("call", "SIGNALS", (("event", self.event(args[0])),)), NONE)
         if fn == "TIME":
             if args:
                 raise self.err(e.pos, "TIME takes no arguments: TIME()")
             return Val(("call", "TIME", ()), TIME)
         if fn not in FUNCTIONS:
-            raise self.err(e.pos, f"unknown function '{e.name}' (the functions are "
-                                  f"{', '.join((*JOINT_FUNCTIONS, 'TIME', *FUNCTIONS))})")
+            names = ", ".join((*JOINT_FUNCTIONS, "TIME", "SIGNALS", *FUNCTIONS))
+            raise self.err(e.pos, f"unknown function '{e.name}' (the functions are {names})")
         arity = FUNCTIONS[fn][0]
         if len(args) != arity:
             raise self.err(e.pos, f"{fn} takes {arity} argument{'s' * (arity != 1)}, "

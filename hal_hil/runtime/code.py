@@ -133,6 +133,8 @@ def show_expr(x: Expr) -> str:
         return repr(x[1])
     if kind in ("var", "joint"):
         return x[1]
+    if kind == "event":
+        return f"event#{x[1]}"
     if kind == "bin":
         return f"({show_expr(x[2])} {x[1]} {show_expr(x[3])})"
     if kind == "not":

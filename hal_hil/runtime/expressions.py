@@ -9,7 +9,9 @@ Forms (values in SI units: rad or m, s, N m; a condition is a number, 0 false, e
 * ``("call", f, args)``: ``THETA(j)`` joint position, ``VELOCITY(j)``, ``TORQUE(j)`` actual
   torque (0x6077 where the drive maps it, in N m or N), ``ERROR(j)`` following error (planned
   minus actual while a device moves the joint, else 0), ``TIME()`` seconds since the program
-  began, ``ABS(x)``, ``MIN(a, b)``, ``MAX(a, b)``.
+  began, ``SIGNALS(e)`` signals of event e not yet taken by a WAIT (its argument
+  ``("event", index)``: a monitor can watch for an event without taking it), ``ABS(x)``,
+  ``MIN(a, b)``, ``MAX(a, b)``.
 
 Evaluation is pure: everything outside the tree comes from the :class:`Environment`.
 """
@@ -33,6 +35,8 @@ class Environment(Protocol):
     def joint(self, quantity: str, name: str) -> float: ...
 
     def now(self) -> float: ...
+
+    def signals(self, event: int) -> int: ...
 
 
 JOINT_FUNCTIONS = ("THETA", "VELOCITY", "TORQUE", "ERROR")
@@ -73,6 +77,8 @@ def evaluate(x: Expr, env: Environment) -> float | str:
             return env.joint(name, args[0][1])
         if name == "TIME":
             return env.now()
+        if name == "SIGNALS":
+            return float(env.signals(args[0][1]))
         arity, fn = FUNCTIONS[name]
         if len(args) != arity:
             raise ProgramError(f"{name} takes {arity} argument{'s' * (arity > 1)}")

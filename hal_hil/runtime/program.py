@@ -92,6 +92,9 @@ class ProgramRuntime:
     def now(self) -> float:
         return self.clock.now() - self.t0
 
+    def signals(self, event: int) -> int:
+        return self.sched.counts.get(event, 0)
+
     def joint(self, quantity: str, name: str) -> float:
         d = self.motion.drivers[self.joint_index[name]]
         link = d.link
@@ -174,7 +177,7 @@ class ProgramRuntime:
 
     def stop(self, group: str) -> None:
         joints = set(self._group(group))
-        for r in self.running:
+        for r in list(self.running):  # (the servo level may be removing one meanwhile)
             for d in r.device.drivers:
                 if d.running and d.link.cfg.name in joints:
                     d.stop()
@@ -301,6 +304,13 @@ class ProgramRuntime:
         """Until the program has ended; a ProgramError names the place that failed."""
         root = self.sched.root(self.code.entry)
         deadline = self.clock.now() + timeout_s
+        try:
+            self._run(root, deadline, timeout_s)
+        finally:  # the servo level goes with the program
+            self.master.on_sync.remove(self._servo_level)
+            self.master.on_feedback.remove(self._check_monitors)
+
+    def _run(self, root: Process, deadline: float, timeout_s: float) -> None:
         while True:
             self._drain()
             while (p := self.sched.dequeue()) is not None:

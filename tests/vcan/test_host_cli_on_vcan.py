@@ -28,9 +28,11 @@ if not _vcan_up():
 
 
 def robot_config(tmp_path: Path, name: str) -> Path:
-    """configs/<name> on vcan0, with heartbeat margins for one shared guest CPU and no dynamics
-    model (the drives' PID alone), as the other host test of this tier."""
+    """configs/<name> on vcan0, with heartbeat margins for one shared guest CPU, SYNC every
+    20 ms (half the frames: each costs the guest's processes some 300 us to receive) and no
+    dynamics model (the drives' PID alone), as the other host test of this tier."""
     text = (ROOT / "configs" / name).read_text()
+    text = text.replace("sync_period_us: 10000", "sync_period_us: 20000")
     text = text.replace("interface: inproc", "interface: socketcan").replace(
         "channel: arm", "channel: vcan0").replace(
         "node_timeout_ms: 350", "node_timeout_ms: 1500").replace(
@@ -113,9 +115,10 @@ def test_a_signal_stops_every_drive_within_a_second(tmp_path, sig, code):
     assert rc == code, err[-2000:]
     for n in range(1, 7):
         assert words(frames, 0x200 + n)[-1][1] == cia402.DISABLE_VOLTAGE, n
+        before = [sw for t, sw in words(frames, 0x180 + n) if t < sent]
+        assert before and cia402.state_of(before[-1]) is cia402.State.OPERATION_ENABLED, \
+            f"node {n} was not moving when the signal came"
         after = words(frames, 0x180 + n, since=sent)
-        moving = [sw for _, sw in after if cia402.state_of(sw) is cia402.State.OPERATION_ENABLED]
-        assert moving, f"node {n} was not moving when the signal came"
         safe = [t for t, sw in after if cia402.state_of(sw) is cia402.State.SWITCH_ON_DISABLED
                 and not sw & 0x4000]  # bit 14: this drive's "brake open"
         assert safe and safe[0] - sent < 1.0, (n, after[-5:], err[-3000:])

@@ -37,6 +37,9 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
     # defaults, so that a busy host machine does not read as a lost drive
     text = text.replace("node_timeout_ms: 350", "node_timeout_ms: 1500").replace(
         "drive_timeout_ms: 500", "drive_timeout_ms: 2000")
+    # SYNC every 20 ms: half the frames, each of which costs the guest's processes some 300 us
+    # of system calls to receive
+    text = text.replace("sync_period_us: 10000", "sync_period_us: 20000")
     cfg_path = tmp_path / "robot.yaml"
     cfg_path.write_text(text)
     for name in ("servo_drive.eds", "stanford_arm.xml"):
@@ -85,5 +88,5 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
     assert lines and all(LINE.match(line) for line in lines)
     ids = [int(line.split()[2].split("#")[0], 16) for line in lines]
     assert ids.count(0x080) > 100  # SYNC from the broadcast manager
-    assert sum(1 for i in ids if 0x301 <= i <= 0x306) > 6 * 100  # targets streamed
+    assert sum(1 for i in ids if 0x301 <= i <= 0x306) > 6 * 70  # targets of a 1.5 s move
     assert ids.count(0x77F) >= 10  # the master's heartbeat
