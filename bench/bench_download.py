@@ -16,7 +16,7 @@ import json
 from hal_hil.embedded import EmbeddedRobot
 from hal_hil.tables import LOCATION_TABLE_INDEX, encode_location
 from hal_hil.trajectory import LocationSegment
-from sim_bridge.can_timing import frame_bits, payload_minimum_frames
+from hal_hil.can_timing import frame_bits, payload_minimum_frames
 
 
 def table() -> bytes:

@@ -22,7 +22,7 @@ import time
 
 from firmware_model import ServoNode
 from firmware_model.segments import LocationSegment, encode_location_table
-from sim_bridge.can_timing import frame_bits, payload_minimum_frames
+from hal_hil.can_timing import frame_bits, payload_minimum_frames
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
 

@@ -22,19 +22,24 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shutil
 import signal
 import sys
 import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 
 import can
+from tqdm import tqdm
 
 from hal_hil.clock import HostTimeoutError, WallClock
 from hal_hil.config import ConfigError, load_robot_config
 from hal_hil.language import CompileError, compile_file
 from hal_hil.master import Master, MasterError
 from hal_hil.motion import MotionRuntime, MoveError
+from hal_hil.run import folder as run_folder
+from hal_hil.run.recorder import Recorder
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.program import ProgramRuntime
@@ -68,7 +73,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--interface", help="override the config's bus interface")
     ap.add_argument("--channel", help="override the config's bus channel")
     ap.add_argument("--mode", choices=["csp", "segments"], help="drive mode for every joint")
-    ap.add_argument("--candump", metavar="FILE", help="embedded: write the bus as candump -L")
+    ap.add_argument("--out", type=Path, metavar="DIR",
+                    help="the run folder (default runs/<program>-<timestamp>/)")
+    ap.add_argument("--candump", metavar="FILE",
+                    help="also copy the run's candump -L log here")
+    ap.add_argument("--no-plots", action="store_true",
+                    help="leave the PNG plots out of the run folder (they take a few seconds)")
     ap.add_argument("--timeout", type=float, default=600.0, metavar="S",
                     help="give up on a program still running after this long")
     ap.add_argument("--enable-timeout", type=float, default=MotionRuntime.enable_timeout_s,
@@ -133,50 +143,103 @@ def _refuse(reason: str) -> int:
 
 
 def _main(args: argparse.Namespace, cfg, interface: str, code: Code) -> int:
-    embedded = None
+    folder = run_folder.make(args.out, args.program)
+    log_path = folder / run_folder.LOG_NAME
+    embedded = capture = None
+    t0 = time.monotonic()
     try:
         if interface == "inproc":
             from hal_hil.embedded import EmbeddedRobot
 
             kw = {"rack": args.rack} if args.rack else {}
-            embedded = EmbeddedRobot(args.config, candump=args.candump, with_master=False,
-                                     **kw)
+            embedded = EmbeddedRobot(args.config, candump=log_path, with_master=False, **kw)
             bus, clock = embedded.arm.host_bus, embedded.clock
         else:
             bus = can.Bus(interface=interface, channel=cfg.channel, bitrate=cfg.bitrate)
             clock = WallClock()
+            capture = can.CanutilsLogWriter(str(log_path), channel=cfg.channel)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         return _refuse(f"cannot open {interface} channel {cfg.channel}: {exc}")
+    state: dict = {}
+    rc = EXIT_FAILED
     try:
         try:
             master = Master(cfg, bus, clock)
         except MasterError as exc:
-            return _refuse(str(exc))
+            rc = _refuse(str(exc))
+            return rc
+        if capture is not None:  # what the master sends and receives, as candump would see it
+            master.taps.append(capture.on_message_received)
         with master:
             try:
-                return run(master, code, args.enable_timeout, args.timeout)
+                rc = run(master, code, args.enable_timeout, args.timeout, state)
+            except Interrupted as exc:
+                rc = EXIT_SIGNAL[exc.signum]
+                raise
             except USER_ERRORS as exc:
                 problems = master.stop_drives()
                 enabled_any = bool(problems) or master.was_enabled
                 print(f"hal-hil: {exc}", file=sys.stderr)
-                return EXIT_FAILED if enabled_any else EXIT_REFUSED
+                state.setdefault("error", str(exc))
+                rc = EXIT_FAILED if enabled_any else EXIT_REFUSED
+        return rc
     finally:
+        virtual_s = clock.now() if embedded is not None else None
         if embedded is not None:
             embedded.arm.close()
         else:
             bus.shutdown()
+            if capture is not None:
+                capture.stop()
+        if "program" in state:
+            _write_folder(folder, state, cfg, args, rc, time.monotonic() - t0, virtual_s)
+        elif args.out is None:  # refused before the program began: leave nothing behind
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def _write_folder(folder: Path, state: dict, cfg, args: argparse.Namespace, rc: int,
+                  wall_s: float, virtual_s: float | None) -> None:
+    """Summary and plots beside the log; ``--candump`` gets a copy of the log."""
+    from hal_hil.run import plots, summary
+
+    program, recorder = state["program"], state["recorder"]
+    recorder.close()
+    log_path = folder / run_folder.LOG_NAME
+    bus = summary.read_log(log_path, cfg.bitrate)
+    s = summary.summarise(program, recorder, bus, source=str(args.program),
+                          config=str(args.config), exit_status=rc, wall_s=wall_s,
+                          virtual_s=virtual_s)
+    if "error" in state:
+        s["failures"].append(state["error"])
+    summary.write(folder, s)
+    if not args.no_plots:
+        units = ["m" if j.prismatic else "rad" for j in cfg.joints]
+        plots.write(folder, program, recorder, bus, units)
+    if args.candump:
+        shutil.copyfile(log_path, args.candump)
+    print(f"run folder: {folder} (candump.log, summary.json, summary.txt, plots)")
 
 
 def run(master: Master, code: Code, enable_timeout_s: float = 2.0,
-        timeout_s: float = 600.0) -> int:
-    """Boot, run the program, say how each move ended; the exit status."""
+        timeout_s: float = 600.0, state: dict | None = None) -> int:
+    """Boot, run the program, say how each move ended; the exit status. ``state`` gets the
+    program and its recorder (for the run folder)."""
     rt = MotionRuntime.running(master, settle_s=0.1)
     rt.enable_timeout_s = enable_timeout_s
+    bar = tqdm(total=None, unit="s", desc="program time", delay=1.5, disable=None, leave=False,
+               bar_format="{desc}: {n:.1f} s [{elapsed} wall]")
+    say = bar.write if not bar.disable else (lambda text: print(text, flush=True))
     for note in master.notes:
-        print(note)
-    print(f"booted {len(master.joints)} drives; running {code.source}", flush=True)
-    program = ProgramRuntime(code, rt, out=lambda text: print(text, flush=True))
-    program.run(timeout_s)
+        say(note)
+    say(f"booted {len(master.joints)} drives; running {code.source}")
+    recorder = Recorder(rt, progress=lambda t: bar.update(t - bar.n))
+    program = ProgramRuntime(code, rt, out=say)
+    if state is not None:
+        state.update(program=program, recorder=recorder)
+    try:
+        program.run(timeout_s)
+    finally:
+        bar.close()
     if program.failures:
         print(f"hal-hil: {'; '.join(program.failures)}", file=sys.stderr)
         return EXIT_FAILED

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import struct
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -52,15 +53,43 @@ class MasterError(RuntimeError):
     """A drive that does not boot, answers the wrong identity, or refuses its configuration."""
 
 
+class _Tapped:
+    """The bus as the master (and canopen's SDO client on its behalf) sends on it: every frame
+    sent is also handed to the taps, stamped with the wall clock's time."""
+
+    def __init__(self, bus: can.BusABC, taps: list[Callable[[can.Message], None]]) -> None:
+        self._bus = bus
+        self._taps = taps
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._bus.send(msg, timeout)
+        if self._taps:
+            msg.timestamp = time.time()
+            for tap in self._taps:
+                tap(msg)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._bus, name)
+
+
 class Master:
     def __init__(self, cfg: RobotConfig, bus: can.BusABC, clock: Clock) -> None:
         self.cfg = cfg
-        self.bus = bus
+        # every frame the master sends and receives, in order (a run's candump log on a real
+        # bus, where the master's socket does not see its own frames come back)
+        self.taps: list[Callable[[can.Message], None]] = []
+        self.bus = _Tapped(bus, self.taps)
         self.clock = clock
-        self.net = canopen.Network(bus)
+        self.net = canopen.Network(self.bus)
         listener = canopen.network.MessageListener(self.net)
-        self._unlisten = clock.listen(bus, lambda msg: None if msg.is_error_frame
-                                      else listener.on_message_received(msg))
+
+        def received(msg: can.Message) -> None:
+            for tap in self.taps:
+                tap(msg)
+            if not msg.is_error_frame:
+                listener.on_message_received(msg)
+
+        self._unlisten = clock.listen(bus, received)
         self.joints: dict[int, JointLink] = {}
         self.notes: list[str] = []  # said once: what the host falls back to, per joint
         for jc in cfg.joints:

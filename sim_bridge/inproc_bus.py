@@ -36,7 +36,7 @@ from typing import Any
 
 import can
 
-from sim_bridge.can_timing import frame_bits
+from hal_hil.can_timing import frame_bits
 
 Listener = Callable[[can.Message], None]
 

@@ -1,7 +1,7 @@
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sim_bridge.can_timing import frame_bits, frame_bits_reference
+from hal_hil.can_timing import frame_bits, frame_bits_reference
 
 
 def test_known_frame_lengths():

@@ -134,7 +134,7 @@ def test_a_drive_refusing_a_pdo_mapping_at_boot_is_one_line_and_exit_2(tmp_path,
         "mode: csp, drive: *sim}\n  - {name: j2",
         "mode: csp,\n     drive: {pdo: {tpdo2: ['0x6076']}}}\n  - {name: j2", 1)
     cfg = copy_configs(tmp_path, text, eds)
-    assert main(["--config", str(cfg)]) == 2
+    assert main(["--config", str(cfg), "--out", str(tmp_path / "run"), "--no-plots"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
     assert re.search(r"node 1 \(j1_waist\) refused 0x1A01:01 = .*abort 0x06040041", err[0])
@@ -144,7 +144,9 @@ def test_a_profile_the_eds_cannot_honour_is_refused_before_any_frame(tmp_path, c
     text = (CONFIGS / "robot.yaml").read_text().replace(
         "mode: csp, drive: *sim}\n  - {name: j2",
         "mode: csp,\n     drive: {pdo: {tpdo2: ['0x2101']}}}\n  - {name: j2", 1)
-    assert main(["--config", str(copy_configs(tmp_path, text))]) == 2
+    assert main(["--config", str(copy_configs(tmp_path, text)), "--no-plots",
+                 "--out", str(tmp_path / "run"), "--out", str(tmp_path / "run"),
+                 "--no-plots"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["hal-hil: joint j1_waist: tpdo2 maps 0x2101:00, which the drive's EDS "
                    "says is not PDO-mappable"]
@@ -156,7 +158,8 @@ def test_a_failed_move_stops_every_drive_and_exits_1(tmp_path, capsys):
         "mode: csp, drive: *sim}\n  - {name: j2",
         "mode: csp,\n     drive: {position_window: 1.0e-9}}\n  - {name: j2", 1)
     log = tmp_path / "run.log"
-    assert main(["--config", str(copy_configs(tmp_path, text)),
+    assert main(["--config", str(copy_configs(tmp_path, text)), "--no-plots",
+                 "--out", str(tmp_path / "run"),
                  "--candump", str(log)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "j1_waist" in err[0], err

@@ -6,7 +6,7 @@ from __future__ import annotations
 import can
 import pytest
 
-from sim_bridge.can_timing import frame_bits
+from hal_hil.can_timing import frame_bits
 from sim_bridge.inproc_bus import FaultRule, InProcessBus, candump_line, get_channel, remove_channel
 
 

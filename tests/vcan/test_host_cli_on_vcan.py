@@ -5,6 +5,7 @@ rack of plain CiA 402 drives (another vendor's EDS, no manufacturer objects) unc
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import struct
@@ -13,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import can
 import pytest
 
 from hal_hil import cia402
@@ -59,9 +61,11 @@ class Rig:
         time.sleep(2.5)  # hal-sim up (its boot-ups are missed: the host resets the nodes)
 
     def hal_hil(self, config: Path, *args: str) -> subprocess.Popen:
+        self.out = config.parent / "run"
         return subprocess.Popen(
             [sys.executable, "-m", "hal_hil.cli", "--config", str(config),
-             "--enable-timeout", "10", *args], cwd=ROOT, stdout=subprocess.PIPE,
+             "--enable-timeout", "10", "--out", str(self.out), "--no-plots", *args],
+            cwd=ROOT, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True, env=ENV)
 
     def close(self) -> list[tuple[float, int, bytes]]:
@@ -147,3 +151,12 @@ def test_hal_hil_drives_plain_cia402_drives_served_by_hal_sim(tmp_path):
         assert words(frames, 0x200 + n)[-1][1] == cia402.DISABLE_VOLTAGE
         assert cia402.state_of(words(frames, 0x180 + n)[-1][1]) is \
             cia402.State.SWITCH_ON_DISABLED
+    # the run folder's own log (the master's frames both ways) reads as candump's does
+    own = list(can.CanutilsLogReader(str(rig.out / "candump.log")))
+    theirs = {i for _, i, _ in frames}
+    ids_own = {m.arbitration_id for m in own}
+    assert ids_own <= theirs and {0x000, 0x080, 0x77F} <= ids_own
+    for n in range(1, 7):  # sent (RPDO, SDO requests) and received (TPDO, SDO answers)
+        assert {0x180 + n, 0x200 + n, 0x580 + n, 0x600 + n} <= ids_own
+    assert sum(m.arbitration_id == 0x080 for m in own) > 100
+    assert json.loads((rig.out / "summary.json").read_text())["exit_status"] == 0
