@@ -364,6 +364,9 @@ class CandumpWriter:
     def __call__(self, msg: can.Message) -> None:
         self._f.write(candump_line(msg, self.name) + "\n")
 
+    def flush(self) -> None:
+        self._f.flush()
+
     def close(self) -> None:
         self._f.close()
 
