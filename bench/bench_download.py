@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import json
 
+from hal_hil.can_timing import frame_bits, payload_minimum_frames
 from hal_hil.embedded import EmbeddedRobot
 from hal_hil.tables import LOCATION_TABLE_INDEX, encode_location
 from hal_hil.trajectory import LocationSegment
-from hal_hil.can_timing import frame_bits, payload_minimum_frames
 
 
 def table() -> bytes:

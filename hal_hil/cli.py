@@ -3,6 +3,7 @@
     hal-hil                                   # the bundled example, embedded simulated arm
     hal-hil run configs/programs/two_groups.al --candump run.log
     hal-hil run PROGRAM --interface socketcan --channel vcan0   # hal-sim on vcan0, or drives
+    hal-hil decode runs/via_then-*/candump.log                   # a log read as CANopen
 
 The program is compiled first (a malformed one is refused, ``file:line:column: reason``, before
 anything is on the bus); then the host boots every drive (reset, boot-up, identity, PDO and
@@ -101,6 +102,11 @@ def _raise_on_signal(signum: int, frame: object) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["decode"]:  # hal-hil decode LOG ...: docs/decode.md
+        from hal_hil.decode.cli import main as decode
+
+        return decode(argv[1:])
     args = parse(argv)
     logging.basicConfig(level=logging.WARNING, format="hal-hil: %(message)s")
     try:

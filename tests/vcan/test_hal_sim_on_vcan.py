@@ -4,6 +4,7 @@ canopen library, the traffic captured by can-utils' candump. Runs inside User-Mo
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -122,6 +123,17 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
     assert ["082", "10FF" + frames[[i for i, _ in frames].index("082")][1][4:]] in frames
     msgs = list(can.CanutilsLogReader(str(log)))  # python-can reads can-utils' format
     assert len(msgs) == len(lines)
+    # hal-hil decode reads what candump captured: the SDO writes this test made, by value
+    out = subprocess.run([sys.executable, "-m", "hal_hil.cli", "decode", str(log), "--json",
+                          "--node", "2", "--kind", "sdo"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    done = {(f["index"], f["sub"]): f.get("value") for f in
+            (json.loads(x)["fields"] for x in out.stdout.splitlines())
+            if f.get("service") == "write" and f.get("step") == "done"}
+    assert done[(0x1017, 0)] == 100 and done[(0x6060, 0)] == 8
+    assert done[(0x1006, 0)] == 10_000
+    assert done[(0x607A, 0)] == start
 
 
 class _Recorder(can.Listener):
