@@ -7,6 +7,7 @@ the embedded system writes, cross-checked against an independent unpacking of th
 from __future__ import annotations
 
 import contextlib
+import gzip
 import io
 import json
 import re
@@ -42,6 +43,12 @@ def lines(*frames: str) -> list[str]:
 
 def texts(frames: list[str], kinds: tuple[str, ...] = (), **kw) -> list[str]:
     return [e.text for e in decode_lines(frames, **kw) if not kinds or e.kind in kinds]
+
+
+def shown(out: str) -> list[str]:
+    """The texts of ``hal-hil decode`` output lines (after line, timestamp and COB-ID)."""
+    return [re.fullmatch(r" *\d+ \([\d.]+\) +[0-9A-F]+  (.*)", x).group(1)
+            for x in out.splitlines()]
 
 
 # ---- NMT, heartbeat, SYNC, EMCY, other ----------------------------------------------------
@@ -381,12 +388,28 @@ def test_cli_json_and_filters(tmp_path: Path, capsys):
         (1, "nmt", 0), (5, "sdo", 1), (6, "sdo", 1)]
     assert objs[2]["fields"]["value"] == 0x0240 and objs[2]["can_id"] == 0x581
     assert decode_main([str(log), "--kind", "state", "--kind", "heartbeat"]) == 0
-    assert [x.split(") ", 1)[1][5:] for x in capsys.readouterr().out.splitlines()] == [
+    assert shown(capsys.readouterr().out) == [
         "boot-up node 1", "boot-up node 2", "node 1: CiA 402 state Switch on disabled",
         "node 2: CiA 402 state Switch on disabled"]
     with pytest.raises(SystemExit) as exc:
         decode_main([str(log), "--kind", "bogus"])
     assert exc.value.code == 2
+
+
+def test_cli_eds_from_rack_and_default_eds_option(tmp_path: Path, capsys):
+    log = tmp_path / "r.log.gz"
+    with gzip.open(log, "wt") as f:
+        f.writelines(lines("304#E8030000", "303#E8030000"))
+    rack = str(CONFIGS / "stanford_arm_mixed.yaml")
+    assert decode_main([str(log), "--rack", rack]) == 0
+    assert shown(capsys.readouterr().out) == [
+        "RPDO2 node 4: 0x607A Target position = 1000",
+        "RPDO2 node 3: 4 bytes, the mapping needs 6: 4 bytes [E8 03 00 00]"]
+    assert decode_main([str(log), "--eds", str(PROFILE_EDS["plain"]), "--eds",
+                        f"4={DEFAULT_EDS}"]) == 0
+    assert shown(capsys.readouterr().out) == [
+        "RPDO2 node 4: 4 bytes, the mapping needs 6: 4 bytes [E8 03 00 00]",
+        "RPDO2 node 3: 0x607A Target position = 1000"]
 
 
 def test_decode_frames_api():

@@ -45,7 +45,7 @@ def _kinds(text: str) -> list[str]:
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
-        prog="hal-hil decode", description=__doc__.splitlines()[0],
+        prog="hal-hil decode", description=__doc__.splitlines()[0].replace("``", ""),
         epilog="EDS per node: --eds NODE=FILE, else the --rack or --config joint's, else "
                "--eds FILE, else configs/servo_drive.eds. Node filter: an NMT command to all "
                "nodes (node 0) matches any --node.")

@@ -46,6 +46,8 @@ class Compiled:
         codes, bits_total, aligned = "<", 0, True
         self._layout: list[tuple[int, int, int | None, Entry | None]] = []
         for word in words:
+            if word == 0:  # an empty entry (a node refuses it in use: 0x06040041)
+                continue
             index, sub, bits = word >> 16, word >> 8 & 0xFF, word & 0xFF
             dummy = 0 < index < 0x20
             var = None if dummy else nd.variable(index, sub)
