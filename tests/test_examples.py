@@ -16,6 +16,7 @@ from hal_hil.embedded import CONFIGS, EmbeddedRobot
 from hal_hil.language import compile_file
 from hal_hil.motion import STARTED, STOPPED, TERMINATED, MotionRuntime
 from hal_hil.runtime.program import ProgramRuntime
+from tests.test_host import robot_yaml
 
 PROGRAMS = CONFIGS / "programs"
 
@@ -30,17 +31,9 @@ def run(program: Path, robot=CONFIGS / "robot.yaml", rack=CONFIGS / "stanford_ar
     return pr, [x for x in lines if not x.startswith("[")]
 
 
-def robot_in(tmp_path: Path, mode: str) -> Path:
-    p = tmp_path / "robot.yaml"
-    p.write_text((CONFIGS / "robot.yaml").read_text().replace("mode: csp", f"mode: {mode}"))
-    for name in ("servo_drive.eds", "stanford_arm.xml"):
-        (tmp_path / name).write_text((CONFIGS / name).read_text())
-    return p
-
-
 @pytest.mark.parametrize("mode", ["csp", "segments"])
 def test_via_then_runs_each_then_block_at_its_via(tmp_path, mode):
-    pr, prints = run(PROGRAMS / "via_then.al", robot_in(tmp_path, mode))
+    pr, prints = run(PROGRAMS / "via_then.al", robot_yaml(tmp_path, mode))
     (r,) = pr.history
     assert sorted(r.then_at) == [0, 1]
     for i, at in r.then_at.items():

@@ -5,8 +5,6 @@ the code was built, deadlock and TERMINATE errors naming the place."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from hal_hil.embedded import CONFIGS, EmbeddedRobot
@@ -14,6 +12,7 @@ from hal_hil.motion import STARTED, STOPPED, TERMINATED, MotionRuntime
 from hal_hil.runtime.code import Builder, MonitorSpec, MoveSpec, ViaSpec
 from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.program import ProgramRuntime
+from tests.test_host import robot_yaml
 
 NAMES = ("j1_waist", "j2_shoulder", "j3_boom", "j4_wrist_roll", "j5_wrist_pitch", "j6_tool_roll")
 HOME = (0.0, 0.0, 0.3, 0.0, 0.0, 0.0)
@@ -59,15 +58,6 @@ def then_block(b: Builder, name: str, text: str) -> str:
     b.emit("PRINT", (("str", text), ("call", "TIME", ())))
     end(b)
     return name
-
-
-def robot_yaml(tmp_path: Path, mode: str) -> Path:
-    text = (CONFIGS / "robot.yaml").read_text().replace("mode: csp", f"mode: {mode}")
-    p = tmp_path / "robot.yaml"
-    p.write_text(text)
-    for name in ("servo_drive.eds", "stanford_arm.xml"):
-        (tmp_path / name).write_text((CONFIGS / name).read_text())
-    return p
 
 
 def run(code, robot_config=CONFIGS / "robot.yaml") -> tuple[ProgramRuntime, list[str]]:

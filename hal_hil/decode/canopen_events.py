@@ -150,14 +150,7 @@ class Decoder:
             return self._pdo(msg, line, node, pdo)
         # the common case, kept here (a PDO is most of any log): see _pdo
         values, text, fields = c.render(data)
-        ev = Event(line, msg.timestamp, cid, node.id, "pdo", text,
-                   {"pdo": pdo.name, "values": fields})
-        sw = c.statusword
-        if sw is not None and values[sw] != node.statusword:
-            state = self._statusword(node, values[sw], msg, line)
-            if state is not None:
-                return [ev, state]
-        return [ev]
+        return self._pdo_events(msg, line, node, pdo, c, values, text, fields)
 
     def _event(self, msg: can.Message, line: int, node: int | None, kind: str, text: str,
                **fields: Any) -> list[Event]:
@@ -321,6 +314,11 @@ class Decoder:
             text += f" (+{n - c.size} bytes not mapped)"
         if not pdo.valid:
             text += " [PDO not valid]"
+        return self._pdo_events(msg, line, node, pdo, c, values, text, fields)
+
+    def _pdo_events(self, msg: can.Message, line: int, node: Node, pdo: Pdo, c: Any,
+                    values: Any, text: str, fields: Any) -> list[Event]:
+        """The PDO's event, and a CiA 402 state change when it carries a new statusword."""
         ev = Event(line, msg.timestamp, msg.arbitration_id, node.id, "pdo", text,
                    {"pdo": pdo.name, "values": fields})
         sw = c.statusword
