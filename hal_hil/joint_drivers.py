@@ -63,6 +63,9 @@ class JointDriver(Protocol):
     def time_at(self, k: int) -> float | None:
         """Time into the move of SYNC k + 1 when the host streams this joint, else None."""
 
+    def plan_time(self, k: int, lag: int = 0) -> float | None:
+        """Time into the joint's plan at SYNC k - lag while it runs, else None."""
+
     def on_sync(self, k: int, torque: float | None) -> None:
         """SYNC k went out: send what the drive latches at SYNC k + 1."""
 
@@ -96,6 +99,13 @@ class _JointMove:
     @property
     def running(self) -> bool:
         return bool(self.status & RUNNING)
+
+    def plan_time(self, k: int, lag: int = 0) -> float | None:
+        """Time into this joint's plan at SYNC k - ``lag`` (negative before the start SYNC),
+        None unless the joint is running in a device."""
+        if self.k0 is None or not self.running:
+            return None
+        return (k - self.k0 - lag) * self.master.cfg.sync_period_us * 1e-6
 
     def stop(self) -> None:
         """Quick stop, to a drive the host may have enabled (never after the master's own

@@ -307,28 +307,37 @@ class MotionRuntime:
     def wait(self, device: Device, timeout_s: float) -> Device:
         """Until the device has finished; drives that booted again meanwhile are re-configured
         (between frames, never inside a bus callback)."""
-        m = self.master
-        clock = m.clock
+        clock = self.master.clock
         deadline = clock.now() + timeout_s
-
-        def rebooted() -> bool:
-            return any(lk.rebooted and lk.failed is None for lk in m.joints.values())
-
         while True:
             try:
-                clock.wait_until(lambda: device.finished or rebooted(),
+                clock.wait_until(lambda: device.finished or self.rebooted(),
                                  max(0.0, deadline - clock.now()), "the device to finish")
             except HostTimeoutError as exc:
                 late = [f"{d.link.cfg.name} {d.progress()}" for d in device.drivers
                         if d.status & RUNNING]
                 raise MoveError(f"{exc}: {'; '.join(late)}") from None
-            if rebooted():
-                m.service()
-                for lk in m.joints.values():
-                    if lk.failed is not None:
-                        device.failures.setdefault(lk.cfg.name, lk.failed)
+            self.service_reboots([device])
             if device.finished:
                 return device
+
+    def rebooted(self) -> bool:
+        """A drive booted again and waits to be re-configured."""
+        return any(lk.rebooted and lk.failed is None for lk in self.master.joints.values())
+
+    def service_reboots(self, devices: Sequence[Device]) -> list[JointLink]:
+        """Re-configure drives that booted again (between frames, never inside a bus
+        callback); one that refuses is named in the failures of the device it is in. Returns
+        the drives re-configured."""
+        if not self.rebooted():
+            return []
+        done = self.master.service()
+        for lk in self.master.joints.values():
+            if lk.failed is not None:
+                for dev in devices:
+                    if any(d.link is lk for d in dev.drivers):
+                        dev.failures.setdefault(lk.cfg.name, lk.failed)
+        return done
 
     def terminate(self, device: Device, timeout_s: float = 1.0) -> dict[str, float]:
         """Stop the motors, apply the brakes (disable operation), determine resting points."""

@@ -48,14 +48,9 @@ class Recorder:
             act.append(link.position)
             t = link.torque()
             tau.append(math.nan if t is None else t)
-            k0 = getattr(d, "k0", None)
-            p = math.nan
-            if k0 is not None and d.running:
-                lag = CSP_LAG_PERIODS if d.mode != cia402.Mode.SEGMENT_TABLES else 0
-                s = (k - k0 - lag) * self.period_s
-                if s >= 0:
-                    p = plan_at(d.loc, s)[0]
-            plan.append(p)
+            lag = CSP_LAG_PERIODS if d.mode != cia402.Mode.SEGMENT_TABLES else 0
+            s = d.plan_time(k, lag)
+            plan.append(plan_at(d.loc, s)[0] if s is not None and s >= 0 else math.nan)
         now = self.master.clock.now() - self.t0
         self.times.append(now)
         self.actual.append(act)

@@ -113,11 +113,10 @@ class ProgramRuntime:
         raise ProgramError(f"no joint quantity {quantity}")
 
     def _following_error(self, d) -> float:
-        k0 = getattr(d, "k0", None)
-        if k0 is None or not d.running:
+        t = d.plan_time(self.master.sync_count)
+        if t is None:
             return 0.0
-        t = max(0.0, (self.master.sync_count - k0) * self.period_s)
-        return plan_at(d.loc, t)[0] - d.link.position
+        return plan_at(d.loc, max(0.0, t))[0] - d.link.position
 
     # ---- what the interpreter asks for ------------------------------------------------------
     def _group(self, name: str) -> tuple[str, ...]:
@@ -321,28 +320,17 @@ class ProgramRuntime:
             self._service()
             self._check_stuck()
             try:
-                self.clock.wait_until(lambda: bool(self.posted) or self._rebooted(),
+                self.clock.wait_until(lambda: bool(self.posted) or self.motion.rebooted(),
                                       max(0.0, deadline - self.clock.now()), "the program")
             except HostTimeoutError:
                 raise ProgramError(f"{self.code.source}: still running after {timeout_s:g} s: "
                                    f"{self._waiting()}") from None
 
-    def _rebooted(self) -> bool:
-        return any(lk.rebooted and lk.failed is None for lk in self.master.joints.values())
-
     def _service(self) -> None:
-        """Drives that booted again are re-configured here, between frames (never inside a
-        bus callback); one that refuses is a failure of the device it was in."""
-        if not self._rebooted():
-            return
-        for lk in self.master.service():
+        """Drives that booted again are re-configured here, on the program's thread."""
+        for lk in self.motion.service_reboots([r.device for r in self.running]):
             self._note("drive", f"node {lk.cfg.node_id} ({lk.cfg.name}) booted again: "
                        "re-configured")
-        for lk in self.master.joints.values():
-            if lk.failed is not None:
-                for r in self.running:
-                    if any(d.link is lk for d in r.device.drivers):
-                        r.device.failures.setdefault(lk.cfg.name, lk.failed)
 
     def _waiting(self) -> str:
         out = []
