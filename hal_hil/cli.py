@@ -34,6 +34,7 @@ from pathlib import Path
 import can
 from tqdm import tqdm
 
+from hal_hil.candump import CandumpWriter
 from hal_hil.clock import HostTimeoutError, WallClock
 from hal_hil.config import ConfigError, load_robot_config
 from hal_hil.language import CompileError, compile_file
@@ -163,7 +164,7 @@ def _main(args: argparse.Namespace, cfg, interface: str, code: Code) -> int:
         else:
             bus = can.Bus(interface=interface, channel=cfg.channel, bitrate=cfg.bitrate)
             clock = WallClock()
-            capture = can.CanutilsLogWriter(str(log_path), channel=cfg.channel)
+            capture = CandumpWriter(log_path, cfg.channel)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         return _refuse(f"cannot open {interface} channel {cfg.channel}: {exc}")
     state: dict = {}
@@ -175,7 +176,7 @@ def _main(args: argparse.Namespace, cfg, interface: str, code: Code) -> int:
             rc = _refuse(str(exc))
             return rc
         if capture is not None:  # what the master sends and receives, as candump would see it
-            master.taps.append(capture.on_message_received)
+            master.taps.append(capture)
         with master:
             try:
                 rc = run(master, code, args.enable_timeout, args.timeout, state)
@@ -196,7 +197,7 @@ def _main(args: argparse.Namespace, cfg, interface: str, code: Code) -> int:
         else:
             bus.shutdown()
             if capture is not None:
-                capture.stop()
+                capture.close()
         if "program" in state:
             _write_folder(folder, state, cfg, args, rc, time.monotonic() - t0, virtual_s)
         elif args.out is None:  # refused before the program began: leave nothing behind

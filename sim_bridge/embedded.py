@@ -13,8 +13,9 @@ from pathlib import Path
 
 import can
 
+from hal_hil.candump import CandumpWriter
 from sim_bridge.config import load_rack_config
-from sim_bridge.inproc_bus import CandumpWriter, InProcessBus, remove_channel
+from sim_bridge.inproc_bus import InProcessBus, remove_channel
 from sim_bridge.rack import Rack
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "stanford_arm.yaml"

@@ -31,7 +31,6 @@ import itertools
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import can
@@ -354,32 +353,3 @@ class InProcessBus(can.BusABC):
         return [{"interface": "inproc", "channel": name} for name in _CHANNELS]
 
 
-class CandumpWriter:
-    """Writes every frame on a channel in can-utils' ``candump -L`` format (absolute stamps)."""
-
-    def __init__(self, path: str | Path, channel_name: str = "vcan0") -> None:
-        self._f = Path(path).open("w")  # noqa: SIM115 - closed by close()
-        self.name = channel_name
-
-    def __call__(self, msg: can.Message) -> None:
-        self._f.write(candump_line(msg, self.name) + "\n")
-
-    def flush(self) -> None:
-        self._f.flush()
-
-    def close(self) -> None:
-        self._f.close()
-
-
-def candump_line(msg: can.Message, channel: str = "vcan0") -> str:
-    """One ``candump -L`` line for a received message."""
-    return candump_text(round(msg.timestamp * 1e6), msg.arbitration_id, bytes(msg.data),
-                        channel, msg.is_extended_id, msg.is_remote_frame, msg.dlc)
-
-
-def candump_text(t_us: int, can_id: int, data: bytes, channel: str = "vcan0",
-                 extended: bool = False, remote: bool = False, dlc: int = 0) -> str:
-    """``(SSSSSSSSSS.UUUUUU) chan ID#DATA``, exactly as can-utils' ``candump -L`` writes it."""
-    ident = f"{can_id:08X}" if extended else f"{can_id:03X}"
-    body = f"R{dlc if dlc else ''}" if remote else data.hex().upper()
-    return f"({t_us // 1_000_000:010d}.{t_us % 1_000_000:06d}) {channel} {ident}#{body}"

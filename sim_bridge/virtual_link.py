@@ -20,7 +20,7 @@ from pathlib import Path
 import canopen
 
 from firmware_model.node import DEFAULT_EDS, ServoNode
-from sim_bridge.inproc_bus import candump_text
+from hal_hil.candump import candump_text
 
 
 class _DirectNetwork(canopen.Network):

@@ -7,7 +7,8 @@ import can
 import pytest
 
 from hal_hil.can_timing import frame_bits
-from sim_bridge.inproc_bus import FaultRule, InProcessBus, candump_line, get_channel, remove_channel
+from hal_hil.candump import candump_line
+from sim_bridge.inproc_bus import FaultRule, InProcessBus, get_channel, remove_channel
 
 
 @pytest.fixture

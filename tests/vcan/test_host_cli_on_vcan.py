@@ -152,6 +152,7 @@ def test_hal_hil_drives_plain_cia402_drives_served_by_hal_sim(tmp_path):
         assert cia402.state_of(words(frames, 0x180 + n)[-1][1]) is \
             cia402.State.SWITCH_ON_DISABLED
     # the run folder's own log (the master's frames both ways) reads as candump's does
+    assert all(LINE.match(x) for x in (rig.out / "candump.log").read_text().splitlines())
     own = list(can.CanutilsLogReader(str(rig.out / "candump.log")))
     theirs = {i for _, i, _ in frames}
     ids_own = {m.arbitration_id for m in own}
