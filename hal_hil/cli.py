@@ -207,7 +207,7 @@ def _main(args: argparse.Namespace, cfg, interface: str, code: Code) -> int:
 def _write_folder(folder: Path, state: dict, cfg, args: argparse.Namespace, rc: int,
                   wall_s: float, virtual_s: float | None) -> None:
     """Summary and plots beside the log; ``--candump`` gets a copy of the log."""
-    from hal_hil.run import plots, summary
+    from hal_hil.run import summary  # plots (matplotlib) only when asked for: seconds to import
 
     program, recorder = state["program"], state["recorder"]
     recorder.close()
@@ -220,11 +220,14 @@ def _write_folder(folder: Path, state: dict, cfg, args: argparse.Namespace, rc: 
         s["failures"].append(state["error"])
     summary.write(folder, s)
     if not args.no_plots:
+        from hal_hil.run import plots
+
         units = ["m" if j.prismatic else "rad" for j in cfg.joints]
         plots.write(folder, program, recorder, bus, units)
     if args.candump:
         shutil.copyfile(log_path, args.candump)
-    print(f"run folder: {folder} (candump.log, summary.json, summary.txt, plots)")
+    print(f"run folder: {folder} (candump.log, summary.json, summary.txt"
+          f"{'' if args.no_plots else ', plots'})")
 
 
 def run(master: Master, code: Code, enable_timeout_s: float = 2.0,

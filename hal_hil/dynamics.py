@@ -16,6 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from hal_hil.mujoco_timers import quiet_timers_where_clocks_are_slow
 from hal_hil.trajectory import LocationSegment
 
 DRIVE = 0x4  # inertia segment control word: servo with feed-forward J a + G
@@ -35,6 +36,7 @@ class InertiaSegment:
 
 class ArmModel:
     def __init__(self, mjcf: str | Path, joint_names: Sequence[str]) -> None:
+        quiet_timers_where_clocks_are_slow()
         self.model = mujoco.MjModel.from_xml_path(str(mjcf))
         self.data = mujoco.MjData(self.model)
         self.names = list(joint_names)

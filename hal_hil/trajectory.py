@@ -148,13 +148,19 @@ def segment_at(table: Sequence[LocationSegment], t: float) -> tuple[int, float]:
 
 
 def plan_at(table: Sequence[LocationSegment], t: float) -> tuple[float, float, float]:
-    """Position, velocity and acceleration a joint's table asks for at time t."""
+    """Position, velocity and acceleration a joint's table asks for at time t. Horner's rule
+    in plain floats: the host calls this per joint and SYNC, where numpy's polyval and
+    polyder on six coefficients cost some 15 us a call (tests compare it with them)."""
     k, s = segment_at(table, t)
     seg = table[k]
+    a5, a4, a3, a2, a1, a0 = (float(c) for c in seg.coefficients)
     if s >= 1.0 and k == len(table) - 1:
-        return float(seg.position(1.0)), 0.0, 0.0
-    return (float(seg.position(s)), float(seg.derivative(s, 1)),
-            float(seg.derivative(s, 2)))
+        return a5 + a4 + a3 + a2 + a1 + a0, 0.0, 0.0
+    T = seg.duration_ms * 1e-3
+    p = ((((a5 * s + a4) * s + a3) * s + a2) * s + a1) * s + a0
+    v = (((5 * a5 * s + 4 * a4) * s + 3 * a3) * s + 2 * a2) * s + a1
+    a = ((20 * a5 * s + 12 * a4) * s + 6 * a3) * s + 2 * a2
+    return p, v / T, a / (T * T)
 
 
 def segment_range(seg: LocationSegment) -> tuple[float, float]:

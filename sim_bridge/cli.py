@@ -44,6 +44,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+# owed servo ticks run in twos between looks at the socket: a look is a system call (80 us
+# under User-Mode Linux, where a tick of six drives is some 350 us), a frame waits at most two
+TICKS_BETWEEN_RECEIVES = 2
+# with no SYNC the rack free-runs: it wakes every 10 ms and runs the ticks due (heartbeats and
+# timers 10 ms coarse, frames still served at once), not every servo period: each wake is
+# system calls, and under User-Mode Linux a wake a millisecond cost an idle hal-sim 35 % CPU
+FREE_RUN_WAKE_US = 10_000
 RECEIVE_BUFFER_BYTES = 8 << 20  # about 10 s of a saturated 1 Mbit/s bus, in kernel buffers
 
 
@@ -119,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     if wire is not None:
         bus.add_listener(rack.on_message)
         rack.attach_virtual(wire)
+    else:
+        rack.defer_ticks = True
     rack.power_on()
     try:
         while not stop:
@@ -128,9 +137,20 @@ def main(argv: list[str] | None = None) -> int:
                 wire.run_until(round((time.monotonic() - t0) * 1e9))
                 time.sleep(period_s)
                 continue
-            msg = bus.recv(timeout=max(0.0, (rack.next_poll_us() - wall_us()) * 1e-6))
+            # frames first: a SYNC's servo ticks run while nothing waits (Rack.defer_ticks)
+            wake_us = rack.next_poll_us(FREE_RUN_WAKE_US)
+            timeout = 0.0 if rack.owed_ticks else (wake_us - wall_us()) * 1e-6
+            msg = bus.recv(timeout=max(0.0, timeout))
+            if msg is None and not rack.owed_ticks and rack.sync_locked() and \
+                    wall_us() - wake_us > rack.expected_sync_period_us():
+                # woken a period late: this process was starved, not the master silent. A
+                # SYNC may be due on the bus this instant: look once more before declaring
+                # it lost (a real drive's timer would not have overslept)
+                msg = bus.recv(timeout=rack.expected_sync_period_us() * 1e-6)
             if msg is not None:
                 rack.on_message(msg)
+            elif rack.owed_ticks:
+                rack.run_owed_ticks(TICKS_BETWEEN_RECEIVES)
             else:
                 rack.poll()
     except can.CanError as exc:

@@ -17,7 +17,6 @@ is also what the host loads for its inverse dynamics.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,22 +24,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from hal_hil.mujoco_timers import quiet_timers_where_clocks_are_slow
 from sim_bridge.config import Obstacle
 
-
-def _quiet_timers_where_clocks_are_slow() -> None:
-    """MuJoCo reads the clock about 34 times per mj_step for its profiling timers. Where
-    clock_gettime is a real system call (User-Mode Linux has no vDSO: about 60 us each) that
-    makes a 1 ms step cost 2 ms; there the timers get a constant clock instead (they are
-    diagnostics only). Elsewhere nothing changes."""
-    t0 = time.perf_counter()
-    for _ in range(200):
-        time.monotonic()
-    if (time.perf_counter() - t0) / 200 > 2e-6:
-        mujoco.set_mjcb_time(lambda: 0.0)
-
-
-_quiet_timers_where_clocks_are_slow()
+quiet_timers_where_clocks_are_slow()  # User-Mode Linux: see hal_hil.mujoco_timers
 
 
 @dataclass(frozen=True)

@@ -181,6 +181,8 @@ class Rack:
         lag = now_us - self.time_us
         if lag <= self.max_lag_us:
             return
+        self._drop_owed(self.owed_ticks)
+        lag = now_us - self.time_us
         skipped = (lag - keep_us) // self.servo_us
         if not self.dropped_ticks:
             logger.warning("rack fell %.0f ms behind the clock: skipping ahead", lag / 1000)
@@ -191,6 +193,38 @@ class Rack:
         self._skip_ahead(now_us, self.max_lag_us)
         while self.time_us + self.servo_us <= now_us:
             self._tick()
+
+    # ---- real time: frames before physics ----------------------------------------------------
+    defer_ticks = False
+    """Set by a real-time receive loop (``hal-sim`` on a real bus): a SYNC's servo ticks are
+    owed instead of run inside the SYNC, and the loop runs them (:meth:`run_owed_ticks`) while
+    no frame is waiting, so a controlword or an SDO request never waits behind a period of
+    physics. The next SYNC runs whatever is still owed before it is served: the drives' time
+    moves one SYNC period between SYNCs, as in lockstep, and their SYNC monitoring sees no gap
+    that the master did not leave. Off in virtual time, where every SYNC's ticks run at once
+    (and the same run gives the same log)."""
+    owed_ticks = 0
+
+    def _drop_owed(self, ticks: int) -> None:
+        """Give up ``ticks`` owed ticks: rack time moves on without them."""
+        ticks = min(ticks, self.owed_ticks)
+        if ticks <= 0:
+            return
+        if not self.dropped_ticks:
+            logger.warning("rack cannot keep up with SYNC: dropping servo ticks")
+        self.owed_ticks -= ticks
+        self.dropped_ticks += ticks
+        self.time_us += ticks * self.servo_us
+
+    def run_owed_ticks(self, limit: int) -> int:
+        """Run up to ``limit`` owed servo ticks; how many are still owed."""
+        n = min(limit, self.owed_ticks)
+        for _ in range(n):
+            self._tick()
+        self.owed_ticks -= n
+        if n:
+            self._report_states()
+        return self.owed_ticks
 
     def poll(self) -> None:
         """Free-run when SYNC is absent; call often (the rack's timer or receive loop)."""
@@ -221,12 +255,18 @@ class Rack:
         self._free_run_armed = True
         ch.call_at(self.next_poll_us() * 1000, self._free_run_tick)
 
-    def next_poll_us(self) -> int:
-        """When ``poll`` next has work (rack time, us): the next servo tick while free-running,
-        else the moment SYNC counts as lost. A receive loop sleeps until then unless a frame
-        comes: polling every servo period while SYNC-locked only burns system calls."""
+    def sync_locked(self) -> bool:
+        """Running on the master's SYNC (not before the first, not free-running after one was
+        lost)."""
+        return self.last_sync_us is not None and not self.free_running
+
+    def next_poll_us(self, coarse_us: int = 0) -> int:
+        """When ``poll`` next has work (rack time, us): the next servo tick while free-running
+        (or ``coarse_us`` on, to run that many microseconds of ticks at once), else the moment
+        SYNC counts as lost. A receive loop sleeps until then unless a frame comes: polling
+        every servo period while SYNC-locked only burns system calls."""
         if self.last_sync_us is None or self.free_running:
-            return self.time_us + self.servo_us
+            return self.time_us + max(self.servo_us, coarse_us)
         period = self.expected_sync_period_us()
         return self.last_sync_us + round(period * self.config.sync_timeout_periods) + 1
 
@@ -236,6 +276,8 @@ class Rack:
         self._arm_free_run()
 
     def _sync(self, data: bytes) -> None:
+        if self.owed_ticks:  # the last SYNC's period first: ticks belong between SYNCs
+            self.run_owed_ticks(self.owed_ticks)
         now = self.clock()
         if self.free_running or self.last_sync_us is None:
             self._catch_up(now)
@@ -251,8 +293,12 @@ class Rack:
             n.transmit_sync_pdos()
         # exactly one SYNC period of servo ticks per SYNC: the drives' time moves with the
         # master's SYNC, whatever the delay with which this process saw it
-        for _ in range(max(1, self.expected_sync_period_us() // self.servo_us)):
-            self._tick()
+        ticks = max(1, self.expected_sync_period_us() // self.servo_us)
+        if self.defer_ticks:
+            self.owed_ticks += ticks
+        else:
+            for _ in range(ticks):
+                self._tick()
         self._report_states()
         if self._channel is not None and not self._free_run_armed:
             self._arm_free_run()

@@ -192,3 +192,71 @@ def test_lost_master_heartbeat_faults_the_drives(arm):
         host.cycle(list(arm.plant.qpos))
     assert all(n.drive.sm.state == State.FAULT for n in arm.nodes)
     assert set(codes) == {0x8130}
+
+
+# ---- real time: frames before physics (Rack.defer_ticks, what hal-sim on a real bus does) ----
+def _enabled_host(arm: EmbeddedArm) -> Host:
+    host = Host(arm)
+    host.enable_csp()
+    for _ in range(20):
+        host.cycle(list(arm.plant.qpos))
+    return host
+
+
+def test_a_deferred_sync_answers_at_once_and_owes_its_servo_ticks(arm):
+    host = _enabled_host(arm)
+    rack = arm.rack
+    rack.defer_ticks = True
+    seen = []
+    arm.host_bus.add_listener(lambda m: seen.append(m) if 0x181 <= m.arbitration_id <= 0x186
+                              else None)
+    before = [n.now_us for n in rack.nodes]
+    host.send(0x080, b"")
+    assert len(seen) == 6  # the TPDOs went out with the SYNC
+    assert rack.owed_ticks == SYNC_US // rack.servo_us == 10
+    assert [n.now_us for n in rack.nodes] == before  # no servo tick ran inside the SYNC
+    assert rack.run_owed_ticks(4) == 6
+    assert [n.now_us for n in rack.nodes] == [t + 4000 for t in before]
+    assert rack.run_owed_ticks(100) == 0
+    assert [n.now_us for n in rack.nodes] == [t + 10_000 for t in before]
+
+
+def test_a_sync_first_runs_the_ticks_the_last_one_still_owes(arm):
+    """A starved process (SYNCs come, no time to tick): each SYNC runs the previous period's
+    ticks before it is served, so the drives never see two SYNCs more than a period apart in
+    their own time (their SYNC monitoring stays quiet) and no tick is lost."""
+    _enabled_host(arm)
+    rack = arm.rack
+    rack.defer_ticks = True
+    host = Host(arm)
+    t0, dropped0 = rack.nodes[0].now_us, rack.dropped_ticks
+    for _ in range(7):
+        host.send(0x080, b"")
+    assert rack.owed_ticks == 10
+    assert rack.nodes[0].now_us == t0 + 6 * SYNC_US
+    assert rack.dropped_ticks == dropped0
+    assert all(n.drive.sm.state == State.OPERATION_ENABLED for n in rack.nodes)
+
+
+def test_deferred_ticks_run_at_once_are_the_lockstep_run():
+    """The same commands, SYNC by SYNC: ticks inside the SYNC, or owed and run before the next
+    frame, give the same drives and the same arm."""
+    arms = [EmbeddedArm(), EmbeddedArm()]
+    try:
+        hosts = [_enabled_host(a) for a in arms]
+        arms[1].rack.defer_ticks = True
+        q0 = list(arms[0].plant.qpos)
+        for k in range(30):
+            targets = [q + 0.002 * k * (i + 1) for i, q in enumerate(q0)]
+            for a, h in zip(arms, hosts, strict=True):
+                for n, q, cpu, pad in zip(h.nodes, targets, h.cpu, h._rpdo2_pad, strict=True):
+                    h.send(0x300 + n.id, struct.pack("<i", round(q * cpu)) + pad)
+                h.send(0x080, b"")
+                a.rack.run_owed_ticks(a.rack.owed_ticks)
+        a0, a1 = arms
+        assert [n.drive.position for n in a0.nodes] == [n.drive.position for n in a1.nodes]
+        assert list(a0.plant.qpos) == list(a1.plant.qpos)
+        assert a1.rack.dropped_ticks == a0.rack.dropped_ticks == 0
+    finally:
+        for a in arms:
+            a.close()

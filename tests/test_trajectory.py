@@ -9,10 +9,12 @@ from hypothesis import strategies as st
 
 from hal_hil.trajectory import (
     GoTable,
+    LocationSegment,
     TrajectoryError,
     Via,
     check_limits,
     location_tables,
+    plan_at,
     quintic_spline,
     segment_range,
 )
@@ -84,3 +86,20 @@ def test_check_limits_names_joint_and_segment():
 def test_bad_go_tables_are_refused(go, match):
     with pytest.raises(TrajectoryError, match=match):
         location_tables(go)
+
+
+@given(st.lists(st.floats(-10, 10), min_size=6, max_size=6),
+       st.integers(1, 5000), st.floats(0.0, 1.2))
+def test_plan_at_is_numpy_polyval_and_polyder(coeffs, duration_ms, frac):
+    """plan_at's Horner forms give what numpy's polyval/polyder give (the derivative path)."""
+    seg = LocationSegment(tuple(coeffs), duration_ms)
+    t = frac * duration_ms * 1e-3
+    p, v, a = plan_at([seg], t)
+    s = min(frac, 1.0)
+    if frac >= 1.0:
+        assert (v, a) == (0.0, 0.0)
+        assert p == pytest.approx(float(seg.position(1.0)), abs=1e-9)
+        return
+    assert p == pytest.approx(float(seg.position(s)), rel=1e-9, abs=1e-9)
+    assert v == pytest.approx(float(seg.derivative(s, 1)), rel=1e-9, abs=1e-6)
+    assert a == pytest.approx(float(seg.derivative(s, 2)), rel=1e-9, abs=1e-3)

@@ -20,6 +20,7 @@ import canopen
 import pytest
 
 from firmware_model import DEFAULT_EDS
+from tests.vcan.guest import CANDUMP
 
 pytestmark = pytest.mark.vcan
 ROOT = Path(__file__).resolve().parents[2]
@@ -53,7 +54,7 @@ def wait_for(pred, timeout: float, what: str) -> None:
 def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
     log = tmp_path / "candump.log"
     with log.open("w") as out:
-        candump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=out)
+        candump = subprocess.Popen(CANDUMP, stdout=out)
     net = canopen.Network()
     net.connect(interface="socketcan", channel="vcan0")
     seen: dict[int, list[bytes]] = {}
@@ -61,7 +62,8 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
     nodes = [net.add_node(canopen.RemoteNode(i, str(DEFAULT_EDS))) for i in range(1, 7)]
     time.sleep(0.3)  # candump and the master are listening before the drives boot
     sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--interface", "socketcan",
-                            "--channel", "vcan0"], cwd=ROOT, stderr=subprocess.PIPE, text=True,
+                            "--channel", "vcan0"],
+                           cwd=ROOT, stderr=subprocess.PIPE, text=True,
                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
         wait_for(lambda: all(seen.get(0x700 + n.id) for n in nodes), 30, "six boot-ups")
@@ -70,7 +72,9 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
             assert n.sdo[0x1018][1].raw == 0x00000A1A
         shoulder = nodes[1]
         shoulder.sdo[0x1017].raw = 100
-        net.nmt.state = "OPERATIONAL"
+        # only the shoulder goes operational: five more drives' three TPDOs a SYNC would be
+        # 1,800 frames/s for this process and candump to receive on the guest's one CPU
+        shoulder.nmt.state = "OPERATIONAL"
         shoulder.sdo[0x6060].raw = 8
         start = shoulder.sdo[0x6064].raw
         shoulder.sdo[0x607A].raw = start
@@ -84,9 +88,11 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
             target = start + (goal - start) * min(1.0, k / 100)
             net.send_message(0x302, struct.pack("<ih", round(target), 0))
             time.sleep(0.01)
-        positions = [struct.unpack_from("<HiB", d)[1] for d in seen.get(0x182, [])]
-        assert positions, "no TPDO1 from the shoulder"
-        assert abs(positions[-1] - goal) < 0.01 * cpu  # tracked to within 10 mrad
+        def at_goal() -> bool:  # the last TPDO1 this process has read (it may read late)
+            positions = [struct.unpack_from("<HiB", d)[1] for d in seen.get(0x182, [])]
+            return bool(positions) and abs(positions[-1] - goal) < 0.01 * cpu
+
+        wait_for(at_goal, 5, "the shoulder's TPDO1 within 10 mrad of its goal")
         net.sync.stop()  # the master stops: the shoulder (0x1006 set) must fault
         wait_for(lambda: any(d[:2] == b"\x10\xff" for d in seen.get(0x82, [])), 5,
                  "EMCY 0xFF10 (SYNC lost)")
@@ -117,9 +123,16 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
     assert ids.count(0x080) >= 100  # the master's SYNCs
     hb = [d for i, d in frames if i == "702"]
     assert hb.count("05") >= 10  # heartbeats, operational
-    sync_idx = [k for k, i in enumerate(ids) if i == 0x080]
-    answered = sum(1 for k in sync_idx[:-1] if 0x182 in ids[k + 1:k + 8])
-    assert answered >= 0.9 * (len(sync_idx) - 1)  # TPDO1 follows each SYNC
+    # TPDO1 is synchronous (transmission type 1): one per SYNC, never before its SYNC. Counted,
+    # not timed: on a starved guest a drive may answer SYNC k after SYNC k+1 is on the wire.
+    first = ids.index(0x182)
+    answered = max(k for k in range(first) if ids[k] == 0x080)  # the SYNC the first answers
+    syncs_so_far = tpdos_so_far = 0
+    for i in ids[answered:]:
+        syncs_so_far += i == 0x080
+        tpdos_so_far += i == 0x182
+        assert tpdos_so_far <= syncs_so_far, "a TPDO1 with no SYNC before it"
+    assert tpdos_so_far >= 0.9 * syncs_so_far, (tpdos_so_far, syncs_so_far)
     assert ["082", "10FF" + frames[[i for i, _ in frames].index("082")][1][4:]] in frames
     msgs = list(can.CanutilsLogReader(str(log)))  # python-can reads can-utils' format
     assert len(msgs) == len(lines)

@@ -18,6 +18,7 @@ import can
 import pytest
 
 from hal_hil import cia402
+from tests.vcan.guest import CANDUMP, SYNCS_IN_2_S, robot_config
 from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
 
 pytestmark = pytest.mark.vcan
@@ -29,31 +30,13 @@ if not _vcan_up():
                 allow_module_level=True)
 
 
-def robot_config(tmp_path: Path, name: str) -> Path:
-    """configs/<name> on vcan0, with heartbeat margins for one shared guest CPU, SYNC every
-    20 ms (half the frames: each costs the guest's processes some 300 us to receive) and no
-    dynamics model (the drives' PID alone), as the other host test of this tier."""
-    text = (ROOT / "configs" / name).read_text()
-    text = text.replace("sync_period_us: 10000", "sync_period_us: 20000")
-    text = text.replace("interface: inproc", "interface: socketcan").replace(
-        "channel: arm", "channel: vcan0").replace(
-        "node_timeout_ms: 350", "node_timeout_ms: 1500").replace(
-        "drive_timeout_ms: 500", "drive_timeout_ms: 2000").replace(
-        "model: stanford_arm.xml", "")  # no inverse dynamics on the guest's one CPU
-    p = tmp_path / name
-    p.write_text(text)
-    for f in ("servo_drive.eds", "plain_drive.eds", "stanford_arm.xml"):
-        (tmp_path / f).write_text((ROOT / "configs" / f).read_text())
-    return p
-
-
 class Rig:
     """candump and hal-sim as processes; ``hal_hil(...)`` starts the host."""
 
     def __init__(self, tmp_path: Path, rack: str) -> None:
         self.log = tmp_path / "candump.log"
         with self.log.open("w") as out:
-            self.candump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=out)
+            self.candump = subprocess.Popen(CANDUMP, stdout=out)
         self.sim = subprocess.Popen(
             [sys.executable, "-m", "sim_bridge.cli", "--config", str(ROOT / "configs" / rack),
              "--interface", "socketcan", "--channel", "vcan0"], cwd=ROOT,
@@ -146,7 +129,7 @@ def test_hal_hil_drives_plain_cia402_drives_served_by_hal_sim(tmp_path):
     sdo = {struct.unpack_from("<H", d, 1)[0] for _, i, d in frames
            if 0x601 <= i <= 0x67F and len(d) == 8 and d[0] & 0xE0 in (0x20, 0x40)}
     assert not [hex(i) for i in sdo if 0x2000 <= i <= 0x5FFF]
-    assert 0x60C2 in sdo and ids.count(0x080) > 100
+    assert 0x60C2 in sdo and ids.count(0x080) > SYNCS_IN_2_S
     for n in range(1, 7):
         assert words(frames, 0x200 + n)[-1][1] == cia402.DISABLE_VOLTAGE
         assert cia402.state_of(words(frames, 0x180 + n)[-1][1]) is \
@@ -159,5 +142,5 @@ def test_hal_hil_drives_plain_cia402_drives_served_by_hal_sim(tmp_path):
     assert ids_own <= theirs and {0x000, 0x080, 0x77F} <= ids_own
     for n in range(1, 7):  # sent (RPDO, SDO requests) and received (TPDO, SDO answers)
         assert {0x180 + n, 0x200 + n, 0x580 + n, 0x600 + n} <= ids_own
-    assert sum(m.arbitration_id == 0x080 for m in own) > 100
+    assert sum(m.arbitration_id == 0x080 for m in own) > SYNCS_IN_2_S
     assert json.loads((rig.out / "summary.json").read_text())["exit_status"] == 0

@@ -19,6 +19,7 @@ from hal_hil.config import load_robot_config
 from hal_hil.master import Master
 from hal_hil.motion import STARTED, TERMINATED, MotionRuntime
 from hal_hil.trajectory import GoTable, Via
+from tests.vcan.guest import CANDUMP, SYNCS_IN_2_S, robot_config
 from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
 
 pytestmark = pytest.mark.vcan
@@ -30,26 +31,14 @@ if not _vcan_up():
 
 
 def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
-    text = (ROOT / "configs" / "robot.yaml").read_text()
-    text = text.replace("interface: inproc", "interface: socketcan").replace(
-        "channel: arm", "channel: vcan0")
-    # one guest CPU for hal-sim, this test and candump: wider heartbeat margins than the
-    # defaults, so that a busy host machine does not read as a lost drive
-    text = text.replace("node_timeout_ms: 350", "node_timeout_ms: 1500").replace(
-        "drive_timeout_ms: 500", "drive_timeout_ms: 2000")
-    # SYNC every 20 ms: half the frames, each of which costs the guest's processes some 300 us
-    # of system calls to receive
-    text = text.replace("sync_period_us: 10000", "sync_period_us: 20000")
-    cfg_path = tmp_path / "robot.yaml"
-    cfg_path.write_text(text)
-    for name in ("servo_drive.eds", "stanford_arm.xml"):
-        (tmp_path / name).write_text((ROOT / "configs" / name).read_text())
+    cfg_path = robot_config(tmp_path, "robot.yaml", model=True)  # margins: tests/vcan/guest.py
     cfg = load_robot_config(cfg_path)
     log = tmp_path / "candump.log"
     with log.open("w") as out:
-        candump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=out)
+        candump = subprocess.Popen(CANDUMP, stdout=out)
     sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--interface", "socketcan",
-                            "--channel", "vcan0"], cwd=ROOT, stderr=subprocess.PIPE, text=True,
+                            "--channel", "vcan0"],
+                           cwd=ROOT, stderr=subprocess.PIPE, text=True,
                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
     bus = can.Bus(interface="socketcan", channel="vcan0")
     master = Master(cfg, bus, WallClock())
@@ -87,6 +76,6 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
     lines = log.read_text().splitlines()
     assert lines and all(LINE.match(line) for line in lines)
     ids = [int(line.split()[2].split("#")[0], 16) for line in lines]
-    assert ids.count(0x080) > 100  # SYNC from the broadcast manager
+    assert ids.count(0x080) > SYNCS_IN_2_S  # SYNC from the broadcast manager
     assert sum(1 for i in ids if 0x301 <= i <= 0x306) > 6 * 70  # targets of a 1.5 s move
     assert ids.count(0x77F) >= 10  # the master's heartbeat

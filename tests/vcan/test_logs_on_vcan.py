@@ -13,6 +13,7 @@ from pathlib import Path
 import can
 import pytest
 
+from tests.vcan.guest import CANDUMP
 from tests.vcan.test_hal_sim_on_vcan import _vcan_up
 
 pytestmark = pytest.mark.vcan
@@ -34,7 +35,7 @@ def test_canplayer_plays_our_log_as_candump_records_it(tmp_path):
     played.write_text("\n".join(first) + "\n")
     capture = tmp_path / "captured.log"
     with capture.open("w") as out:
-        candump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=out)
+        candump = subprocess.Popen(CANDUMP, stdout=out)
     time.sleep(0.3)
     try:
         subprocess.run(["canplayer", "-I", str(played)], check=True, timeout=60)
