@@ -19,7 +19,7 @@ from hal_hil.config import load_robot_config
 from hal_hil.master import Master
 from hal_hil.motion import STARTED, TERMINATED, MotionRuntime
 from hal_hil.trajectory import GoTable, Via
-from tests.vcan.guest import CANDUMP, SYNCS_IN_2_S, robot_config
+from tests.vcan.guest import CANDUMP, SYNC_US, SYNCS_IN_2_S, robot_config
 from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
 
 pytestmark = pytest.mark.vcan
@@ -77,5 +77,6 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
     assert lines and all(LINE.match(line) for line in lines)
     ids = [int(line.split()[2].split("#")[0], 16) for line in lines]
     assert ids.count(0x080) > SYNCS_IN_2_S  # SYNC from the broadcast manager
-    assert sum(1 for i in ids if 0x301 <= i <= 0x306) > 6 * 70  # targets of a 1.5 s move
+    # targets of a 1.5 s move, one per joint and SYNC
+    assert sum(1 for i in ids if 0x301 <= i <= 0x306) > 6 * int(0.9 * 1_500_000 / SYNC_US)
     assert ids.count(0x77F) >= 10  # the master's heartbeat
