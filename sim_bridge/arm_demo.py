@@ -6,15 +6,21 @@ through the CiA 402 state machine (SDO), streams a quintic move of all six joint
 each SYNC, reads the positions back from the TPDOs, then quick-stops and disables so every
 brake closes, and reports the tracking error per joint.
 
-    hal-arm-demo [--sync-ms 10] [--duration 2.0] [--candump run.log] [--config rack.yaml]
+    hal-arm-demo [--sync-ms 10] [--duration 2.0] [--out DIR] [--no-plots] [--candump run.log]
+                 [--config rack.yaml]
+
+It writes a run folder (docs/run-folder.md, "jobs"): ``runs/arm-demo-<timestamp>/`` or
+``--out DIR``, with the candump log, ``summary.json`` / ``summary.txt`` and ``bus_load.png``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import shutil
 import struct
 import sys
+import time
 from pathlib import Path
 
 import can
@@ -23,6 +29,7 @@ import numpy as np
 
 from firmware_model.cia402 import state_from_statusword
 from firmware_model.segments import LocationSegment
+from hal_hil.run import job as run_job
 from sim_bridge.config import ConfigError
 from sim_bridge.embedded import DEFAULT_CONFIG, EmbeddedArm
 
@@ -87,8 +94,11 @@ def quintic(q0: float, q1: float, s: float) -> float:
 
 
 def run(sync_ms: float, duration: float, candump: str | None,
-        config: str | Path = DEFAULT_CONFIG) -> int:
-    with EmbeddedArm(config, candump=candump) as arm:
+        config: str | Path = DEFAULT_CONFIG, out: Path | None = None,
+        plots: bool = True) -> int:
+    folder = run_job.start(out, "arm-demo")
+    t0 = time.monotonic()
+    with EmbeddedArm(config, candump=folder / run_job.LOG_NAME) as arm:
         master = CspStreamer(arm, round(sync_ms * 1000))
         names = [j.name for j in arm.config.joints]
         print(f"rack: {len(arm.nodes)} drives booted, "
@@ -121,24 +131,39 @@ def run(sync_ms: float, duration: float, candump: str | None,
         print(f"{braked} of {len(arm.nodes)} brakes applied; "
               f"{arm.wire.frames_delivered} frames, bus load {arm.wire.bus_load():.1%} "
               f"at {arm.config.bitrate // 1000} kbit/s")
-        if candump:
-            print(f"candump log written to {candump}")
-        return 0 if braked == len(arm.nodes) and np.abs(final).max() < 0.005 else 1
+        rc = 0 if braked == len(arm.nodes) and np.abs(final).max() < 0.005 else 1
+        simulated = arm.wire.now_ns * 1e-9
+    facts = {"config": str(config), "sync_ms": sync_ms, "duration_s": duration,
+             "joints": [{"name": nm, "target": round(float(a), 6),
+                         "reached": round(float(a + e), 6), "max_error": round(float(w), 6)}
+                        for nm, a, e, w in zip(names, q1, final, worst, strict=True)],
+             "brakes_applied": int(braked)}
+    run_job.finish(folder, "hal-arm-demo", exit_status=rc, bitrate=arm.config.bitrate,
+                   facts=facts, wall_s=time.monotonic() - t0, simulated_s=simulated,
+                   plots=plots)
+    if candump:
+        shutil.copyfile(folder / run_job.LOG_NAME, candump)
+        print(f"candump log written to {candump}")
+    print(f"run folder: {folder}")
+    return rc
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hal-arm-demo", description=__doc__.splitlines()[0])
     ap.add_argument("--sync-ms", type=float, default=10.0, help="SYNC period (ms)")
     ap.add_argument("--duration", type=float, default=2.0, help="move duration (s)")
-    ap.add_argument("--candump", metavar="FILE", help="write the bus traffic as candump -L")
+    ap.add_argument("--candump", metavar="FILE", help="also copy the run's candump log here")
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="rack YAML")
+    ap.add_argument("--out", type=Path, help="run folder (default runs/arm-demo-<timestamp>)")
+    ap.add_argument("--no-plots", action="store_true", help="leave bus_load.png out")
     args = ap.parse_args(argv)
     if not (1.0 <= args.sync_ms <= 100.0 and float(args.sync_ms).is_integer()):
         ap.exit(2, "hal-arm-demo: --sync-ms must be a whole number of ms from 1 to 100\n")
     if not (math.isfinite(args.duration) and 0.2 <= args.duration <= 60.0):
         ap.exit(2, "hal-arm-demo: --duration must be 0.2..60 s\n")
     try:
-        return run(args.sync_ms, args.duration, args.candump, args.config)
+        return run(args.sync_ms, args.duration, args.candump, args.config, args.out,
+                   not args.no_plots)
     except ConfigError as exc:
         ap.exit(2, f"hal-arm-demo: {exc}\n")
 

@@ -9,7 +9,9 @@ It powers the drives on (each sends its boot-up message), then serves the bus: t
 its plant on each SYNC it receives and free-runs at the servo rate while there is none. It logs
 every node's state changes (NMT, CiA 402 state, brake, error code). Ctrl-C (or SIGTERM) makes
 every drive disable voltage, holding while its brake closes, and then leaves cleanly. A bad
-argument or configuration is refused with a one-line reason and exit status 2.
+argument or configuration is refused with a one-line reason and exit status 2. It writes a
+run folder (``runs/hal-sim-<timestamp>/`` or ``--out DIR``: every frame it received and sent as
+``candump -L``, a summary of what it served and how each drive ended; docs/run-folder.md).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from pathlib import Path
 
 import can
 
+from hal_hil.candump import CandumpWriter
+from hal_hil.run import job as run_job
 from sim_bridge.config import ConfigError, load_rack_config
 from sim_bridge.inproc_bus import InProcessBus
 from sim_bridge.rack import Rack
@@ -39,6 +43,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--bitrate", type=int, default=None, help="override the config's bitrate")
     ap.add_argument("--duration", type=float, default=None,
                     help="stop by itself after this many seconds (as on Ctrl-C)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="run folder (default runs/hal-sim-<timestamp>): candump log, summary")
+    ap.add_argument("--no-plots", action="store_true", help="leave bus_load.png out")
     ap.add_argument("--log-level", default="INFO",
                     choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     return ap.parse_args(argv)
@@ -107,6 +114,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hal-sim: {args.config}: {exc}", file=sys.stderr)
         bus.shutdown()
         return 2
+    folder = run_job.start(args.out, "hal-sim")
+    capture = CandumpWriter(folder / run_job.LOG_NAME, args.channel)
+    if wire is not None:
+        wire.monitors.append(capture)  # every frame on the in-process bus, virtual time
+    else:
+        rack.taps.append(capture)
     names = {jc.node_id: jc.name for jc in cfg.joints}
     rack.on_state_change = lambda node, what: log.info("node %d (%s): %s", node.id,
                                                        names[node.id], what)
@@ -164,7 +177,29 @@ def main(argv: list[str] | None = None) -> int:
                  rack.time_us * 1e-6 - rack.started_us * 1e-6, time.monotonic() - t0,
                  rack.dropped_ticks)
         bus.shutdown()
+        capture.close()
+        _summarise(folder, args, cfg, rack, names, time.monotonic() - t0, wire is not None)
     return 0
+
+
+def _summarise(folder: Path, args: argparse.Namespace, cfg, rack: Rack, names: dict,
+               wall_s: float, virtual: bool) -> None:
+    """The run folder's summary: what the rack served and how each drive ended."""
+    nodes = {}
+    for n in rack.nodes:
+        d = n.drive
+        nodes[names[n.id]] = {"node": n.id, "nmt": n.nmt.state.name, "state": d.sm.state.name,
+                              "brake": "applied" if d.brake.is_closed else "open",
+                              "error_code": f"0x{d.error_code:04X}"}
+    facts = {"config": str(args.config), "interface": args.interface, "channel": args.channel,
+             "syncs": rack.syncs, "frames_in": rack.frames_in,
+             "dropped_ticks": rack.dropped_ticks, "send_errors": rack.send_errors,
+             "drives": nodes}
+    simulated = (rack.time_us - rack.started_us) * 1e-6
+    run_job.finish(folder, "hal-sim", exit_status=0, bitrate=args.bitrate or cfg.bitrate,
+                   facts=facts, wall_s=wall_s, simulated_s=simulated if virtual else None,
+                   plots=not args.no_plots)
+    log.info("run folder: %s", folder)
 
 
 if __name__ == "__main__":

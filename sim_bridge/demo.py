@@ -7,15 +7,21 @@ enables it through the CiA 402 state machine, downloads a location table (quinti
 with THEN tags) and an inertia table, starts the move on a SYNC, follows the joint status, and
 reports the resting point once the node has terminated the move and closed its brake.
 
-    hal-drive-demo [--candump run.log] [--gravity 6.0]
+    hal-drive-demo [--candump run.log] [--gravity 6.0] [--out DIR] [--no-plots]
+
+It writes a run folder (docs/run-folder.md, "jobs"): ``runs/drive-demo-<timestamp>/`` or
+``--out DIR``, with the candump log, ``summary.json`` / ``summary.txt`` and ``bus_load.png``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import shutil
 import struct
 import sys
+import time
+from pathlib import Path
 
 from firmware_model import ServoNode
 from firmware_model.cia402 import state_from_statusword
@@ -27,6 +33,7 @@ from firmware_model.segments import (
     encode_inertia_table,
     encode_location_table,
 )
+from hal_hil.run import job as run_job
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
 
@@ -34,7 +41,13 @@ NODE_ID = 1
 SYNC_US = 10_000
 
 
-def run(gravity: float, candump: str | None) -> int:
+BITRATE = 1_000_000  # the frame-level link's, for the bus load in the summary
+
+
+def run(gravity: float, candump: str | None, out: Path | None = None,
+        plots: bool = True) -> int:
+    folder = run_job.start(out, "drive-demo")
+    t0 = time.monotonic()
     joint = RigidJoint(inertia=0.5, damping=0.5, gravity_torque=gravity)
     node = ServoNode(NODE_ID, joint)
     link = VirtualLink([node], joint.step)
@@ -84,22 +97,33 @@ def run(gravity: float, candump: str | None) -> int:
     brake = struct.unpack("<I", master.sdo.upload(0x60FE, 1))[0] & 1
     print(f"resting point {rest:+.4f} rad (target {vias[-1]:+.4f}), brake "
           f"{'applied' if brake else 'released'}, {len(link.frames)} frames on the bus")
-    if candump:
-        link.write_candump(candump)
-        print(f"candump log written to {candump}")
     ok = bool(status & JointStatus.TERMINATED) and brake and abs(rest - vias[-1]) < 0.005
+    link.write_candump(folder / run_job.LOG_NAME)
+    facts = {"gravity_nm": gravity, "vias": vias, "durations_ms": durations,
+             "joint_status": "|".join(f.name for f in JointStatus if status & f) or "-",
+             "resting_point": round(rest, 6), "target": vias[-1],
+             "brake": "applied" if brake else "released"}
+    run_job.finish(folder, "hal-drive-demo", exit_status=0 if ok else 1, bitrate=BITRATE,
+                   facts=facts, wall_s=time.monotonic() - t0, simulated_s=link.now_us * 1e-6,
+                   plots=plots)
+    if candump:
+        shutil.copyfile(folder / run_job.LOG_NAME, candump)
+        print(f"candump log written to {candump}")
+    print(f"run folder: {folder}")
     return 0 if ok else 1
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hal-drive-demo", description=__doc__.splitlines()[0])
     ap.add_argument("--gravity", type=float, default=6.0, help="m g l of the joint, N m")
-    ap.add_argument("--candump", metavar="FILE", help="write the bus traffic as candump -L")
+    ap.add_argument("--candump", metavar="FILE", help="also copy the run's candump log here")
+    ap.add_argument("--out", type=Path, help="run folder (default runs/drive-demo-<timestamp>)")
+    ap.add_argument("--no-plots", action="store_true", help="leave bus_load.png out")
     args = ap.parse_args(argv)
     if not math.isfinite(args.gravity) or abs(args.gravity) > 25.0:
         ap.exit(2, "hal-drive-demo: --gravity must be finite and within +-25 N m "
                    "(the drive's torque limit is 30 N m)\n")
-    return run(args.gravity, args.candump)
+    return run(args.gravity, args.candump, args.out, not args.no_plots)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ embedded default, ``time.monotonic`` for real time (``hal-sim``).
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 
 import can
@@ -101,11 +102,19 @@ class Rack:
         self.frames_in = 0
         self._state_log: dict[int, tuple] = {}
         self.on_state_change: Callable[[ServoNode, str], None] | None = None
+        # every frame received and sent (stamped when sent), as a real bus's candump would
+        # see them where the rack's socket does not get its own frames back (hal-sim's log)
+        self.taps: list[Callable[[can.Message], None]] = []
 
     # ---- bus side ---------------------------------------------------------------------------
     def _transmit(self, can_id: int, data: bytes) -> None:
+        msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
         try:
-            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            self.bus.send(msg)
+            if self.taps:
+                msg.timestamp = time.time()
+                for tap in self.taps:
+                    tap(msg)
         except can.CanError as exc:  # a lost frame, as on a real controller; said once
             self.send_errors += 1
             if self.send_errors == 1 or self.send_errors % 1000 == 0:
@@ -142,6 +151,8 @@ class Rack:
 
     def on_message(self, msg: can.Message) -> None:
         """Every frame the rack's bus connection receives."""
+        for tap in self.taps:
+            tap(msg)
         if msg.is_error_frame or msg.is_extended_id:
             return
         self.frames_in += 1

@@ -4,6 +4,7 @@ bit 14, no warning tracks; per joint in the rack config (profile, initial_positi
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import struct
@@ -341,16 +342,26 @@ def test_mixed_arm_tracks_a_csp_move():
         assert [bool(w & 0x0400) for w in words] == [True] * 3 + [False] * 3
 
 
-def test_hal_sim_serves_the_plain_arm(monkeypatch, caplog):
+def test_hal_sim_serves_the_plain_arm(monkeypatch, caplog, tmp_path):
     from sim_bridge import cli
 
     monkeypatch.setattr(cli.signal, "signal", lambda *args: None)  # keep pytest's handlers
     caplog.set_level(logging.INFO, logger="hal-sim")
+    run = tmp_path / "run"
     assert cli.main(["--config", str(PLAIN_ARM), "--interface", "inproc", "--channel",
-                     "plain-hal-sim", "--duration", "0.3"]) == 0
+                     "plain-hal-sim", "--duration", "0.3", "--out", str(run),
+                     "--no-plots"]) == 0
     text = caplog.text
     assert "node 6 (j6_tool_roll): plain profile, plain_drive.eds" in text
     assert "brakes applied on 6 drives" in text
+    # its run folder: the boot-ups it sent, in virtual time, and how each drive ended
+    log = (run / "candump.log").read_text().splitlines()
+    assert log[0] == "(0000000000.000059) plain-hal-sim 701#00", log[:2]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["job"] == "hal-sim" and summary["syncs"] == 0
+    assert {d["state"] for d in summary["drives"].values()} == {"SWITCH_ON_DISABLED"}
+    assert {d["brake"] for d in summary["drives"].values()} == {"applied"}
+    assert summary["bus"]["frames"] == len(log)
 
 
 # ---- config errors -------------------------------------------------------------------------------

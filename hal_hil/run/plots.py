@@ -80,12 +80,17 @@ def write(folder: Path, program: ProgramRuntime, recorder: Recorder, bus: BusLoa
             ax.set_visible(False)
         written.append(_save(fig, folder / "torque.png"))
 
-    fig, ax = plt.subplots(figsize=(11, 2.6))
-    ax.step([s - program.t0 for s in bus.starts_s], [x * 100 for x in bus.load], where="post")
-    ax.set_ylabel(f"bus load [%] per {bus.window_s * 1e3:g} ms")
-    ax.set_xlabel("program time [s]")
-    written.append(_save(fig, folder / "bus_load.png"))
+    written.append(bus_load(folder, bus, program.t0, "program time [s]"))
     return written
+
+
+def bus_load(folder: Path, bus: BusLoad, t0: float = 0.0, xlabel: str = "bus time [s]") -> Path:
+    """``bus_load.png``: bits on the wire per window over what the bit rate carries."""
+    fig, ax = plt.subplots(figsize=(11, 2.6))
+    ax.step([s - t0 for s in bus.starts_s], [x * 100 for x in bus.load], where="post")
+    ax.set_ylabel(f"bus load [%] per {bus.window_s * 1e3:g} ms")
+    ax.set_xlabel(xlabel)
+    return _save(fig, folder / "bus_load.png")
 
 
 def _save(fig, path: Path) -> Path:

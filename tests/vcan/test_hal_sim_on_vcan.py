@@ -62,7 +62,7 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
     nodes = [net.add_node(canopen.RemoteNode(i, str(DEFAULT_EDS))) for i in range(1, 7)]
     time.sleep(0.3)  # candump and the master are listening before the drives boot
     sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--interface", "socketcan",
-                            "--channel", "vcan0"],
+                            "--channel", "vcan0", "--out", str(tmp_path / "sim-run")],
                            cwd=ROOT, stderr=subprocess.PIPE, text=True,
                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:

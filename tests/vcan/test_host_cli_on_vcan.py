@@ -39,7 +39,8 @@ class Rig:
             self.candump = subprocess.Popen(CANDUMP, stdout=out)
         self.sim = subprocess.Popen(
             [sys.executable, "-m", "sim_bridge.cli", "--config", str(ROOT / "configs" / rack),
-             "--interface", "socketcan", "--channel", "vcan0"], cwd=ROOT,
+             "--interface", "socketcan", "--channel", "vcan0",
+             "--out", str(tmp_path / "sim-run")], cwd=ROOT,
             stderr=subprocess.PIPE, text=True, env=ENV)
         time.sleep(2.5)  # hal-sim up (its boot-ups are missed: the host resets the nodes)
 
