@@ -239,6 +239,9 @@ class ServoNode:
         if self.hb_consumer.times_us:
             for _node in self.hb_consumer.expired(now):
                 self._heartbeat_lost()
+        sdo = self.store.sdo
+        if sdo.busy:
+            sdo.check_timeout(now * 1e-6)
         if self.sync_period_us and self._last_sync_us is not None \
                 and not self._sync_lost_reported \
                 and now - self._last_sync_us > 2 * self.sync_period_us:

@@ -52,7 +52,11 @@ ABORT_COMMAND = 0x05040001
 ABORT_OUT_OF_MEMORY = 0x05040005
 ABORT_CRC = 0x05040004
 ABORT_LENGTH = 0x06070010
+ABORT_TIMED_OUT = 0x05040000
 MAX_TRANSFER = 65536  # largest segmented download the server buffers
+# CiA 301 leaves the SDO server's time-out to the device: a transfer with no request for this
+# long is aborted with 0x05040000 (SDO protocol timed out), and the server is free again
+SDO_TIMEOUT_S = 1.0
 
 Handler = Callable[[int, Any], None]
 Getter = Callable[[], Any]
@@ -82,9 +86,30 @@ class DriveSdoServer(SdoServer):
         self._last_response = 0
         self._expected: int | None = None  # size a segmented download announced
 
+    def forget(self) -> None:
+        """Drop any transfer in progress, silently (NMT reset node / reset communication: the
+        SDO server starts afresh, CiA 301 7.2.8.2.2.1)."""
+        self._active = None
+        self._buffer = None
+        self._expected = None
+        self._toggle = 0
+
+    _last_request_s = 0.0
+
+    @property
+    def busy(self) -> bool:
+        """A segmented or block transfer is open (the node then watches its time-out)."""
+        return self._active is not None
+
+    def check_timeout(self, now_s: float) -> None:
+        """Abort a transfer whose client has been silent for ``SDO_TIMEOUT_S``."""
+        if self._active is not None and now_s - self._last_request_s > SDO_TIMEOUT_S:
+            self.abort(ABORT_TIMED_OUT)
+
     def on_request(self, can_id: int, data: bytes, timestamp: float) -> None:
         if len(data) != 8:
             return  # CiA 301: SDO frames have DLC 8; anything else is not an SDO request
+        self._last_request_s = timestamp
         if self._active == "block":
             self._block_segment(data)
             return
@@ -137,8 +162,32 @@ class DriveSdoServer(SdoServer):
             self._active = None if r & 0x02 else "upload"
         elif ccs == REQUEST_SEGMENT_UPLOAD:
             self._active = None if r & 0x01 else "upload"
+        elif ccs == REQUEST_BLOCK_UPLOAD:  # switched to a plain upload: segmented if no 0x02
+            self._active = "upload" if r & 0xE0 == 0x40 and not r & 0x02 else None
         elif ccs != REQUEST_BLOCK_DOWNLOAD:  # (block_download keeps its own state)
             self._active = None
+
+    # ---- block upload (CiA 301 7.2.4.3.10): not supported --------------------------------------
+    def block_upload(self, data: bytes) -> None:
+        """canopen's server answers every block upload as a plain upload. CiA 301 lets a server
+        switch protocols only when the client allows it: protocol switch threshold (byte 5)
+        non-zero and the object no larger than it; else this server, which has no block
+        upload, aborts with 0x05040001 (command specifier not valid)."""
+        command, index, subindex, _blksize, pst = struct.unpack_from("<BHBBB", data)
+        self._index, self._subindex = index, subindex
+        if command & 0x03 or not 1 <= _blksize <= 127:  # a sub-command or size of a
+            self.abort(ABORT_COMMAND)                     # transfer that does not exist
+            return
+        if pst:
+            try:
+                size = len(self._node.get_data(index, subindex, check_readable=True))
+            except SdoAbortedError as exc:
+                self.abort(exc.code)
+                return
+            if size <= pst:
+                self.init_upload(data)
+                return
+        self.abort(ABORT_COMMAND)
 
     # ---- block download (CiA 301 7.2.4.3.9): canopen's server has none -----------------------
     BLKSIZE = 127
@@ -319,7 +368,9 @@ class ObjectStore(canopen.LocalNode):
 
     # ---- resets ---------------------------------------------------------------------------------
     def reset(self, communication_only: bool) -> None:
-        """Restore EDS defaults (all objects, or 0x1000-0x1FFF) and the stored parameters."""
+        """Restore EDS defaults (all objects, or 0x1000-0x1FFF) and the stored parameters; an
+        SDO transfer in progress ends with it."""
+        self.sdo.forget()
         if communication_only:
             for index in [i for i in self.data_store if 0x1000 <= i <= 0x1FFF]:
                 del self.data_store[index]

@@ -176,9 +176,15 @@ class Rack:
         self._report_states()
 
     # ---- time -------------------------------------------------------------------------------
+    # A SYNC advances the plant by at most this much: 0x1006 (any UNSIGNED32 a master writes,
+    # up to 71 minutes) must not set how much work one frame costs
+    MAX_LOCKSTEP_US = 100_000
+
     def expected_sync_period_us(self) -> int:
+        """The period the rack runs in lockstep with: node 1's 0x1006, else the config's,
+        bounded by ``MAX_LOCKSTEP_US``."""
         p = self.nodes[0].sync_period_us
-        return p if p else self.config.sync_period_us
+        return min(p if p else self.config.sync_period_us, self.MAX_LOCKSTEP_US)
 
     def _tick(self) -> None:
         self.time_us += self.servo_us
@@ -243,7 +249,14 @@ class Rack:
         period = self.expected_sync_period_us()
         if self.last_sync_us is not None and \
                 now - self.last_sync_us <= period * self.config.sync_timeout_periods:
-            return  # SYNC-locked: time moves on each SYNC
+            # SYNC-locked: time moves on each SYNC. In virtual time also once the bus's time
+            # has passed what the last SYNC ran ahead: plant time never lags bus time (a SYNC
+            # late or missing still leaves heartbeats, brakes and timers running)
+            if self._channel is not None and not self.defer_ticks and \
+                    self.time_us + self.servo_us <= now:
+                self._catch_up(now)
+                self._report_states()
+            return
         if not self.free_running:
             self.free_running = True
             logger.warning("SYNC lost: free-running at the servo rate")
@@ -279,7 +292,11 @@ class Rack:
         if self.last_sync_us is None or self.free_running:
             return self.time_us + max(self.servo_us, coarse_us)
         period = self.expected_sync_period_us()
-        return self.last_sync_us + round(period * self.config.sync_timeout_periods) + 1
+        watchdog = self.last_sync_us + round(period * self.config.sync_timeout_periods) + 1
+        if self._channel is not None and not self.defer_ticks:  # virtual: where the
+            # look-ahead runs out (poll ticks from there to the bus's time)
+            return min(watchdog, self.time_us + self.servo_us)
+        return watchdog
 
     def _free_run_tick(self) -> None:
         self._free_run_armed = False
@@ -302,9 +319,18 @@ class Rack:
             n.sync_received()
         for n in self.nodes:
             n.transmit_sync_pdos()
-        # exactly one SYNC period of servo ticks per SYNC: the drives' time moves with the
-        # master's SYNC, whatever the delay with which this process saw it
-        ticks = max(1, self.expected_sync_period_us() // self.servo_us)
+        # Real time: exactly one SYNC period of servo ticks per SYNC, the drives' time moves
+        # with the master's SYNC whatever the delay with which this process saw it. Virtual
+        # time: up to one period past the SYNC's own time (at most the config's period; the
+        # rack's timer ticks on from there to the bus's time), so that SYNCs closer together
+        # than the period (a fuzzer's, a master's burst) cannot run the plant ahead of the bus,
+        # and a long 0x1006 cannot leave a drive a long look-ahead behind the frames it gets
+        period = self.expected_sync_period_us()
+        if self._channel is not None:
+            lead = min(period, self.config.sync_period_us)
+            ticks = max(0, (now + lead - self.time_us) // self.servo_us)
+        else:
+            ticks = max(1, period // self.servo_us)
         if self.defer_ticks:
             self.owed_ticks += ticks
         else:

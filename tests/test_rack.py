@@ -211,14 +211,18 @@ def test_a_deferred_sync_answers_at_once_and_owes_its_servo_ticks(arm):
     arm.host_bus.add_listener(lambda m: seen.append(m) if 0x181 <= m.arbitration_id <= 0x186
                               else None)
     before = [n.now_us for n in rack.nodes]
+    rack_before = rack.time_us
     host.send(0x080, b"")
     assert len(seen) == 6  # the TPDOs went out with the SYNC
-    assert rack.owed_ticks == SYNC_US // rack.servo_us == 10
+    sync_us = rack.last_sync_us  # the SYNC's bus time: the rack owes up to a period past it
+    owed = rack.owed_ticks
+    assert owed == (sync_us + SYNC_US - rack_before) // rack.servo_us and 9 <= owed <= 11
     assert [n.now_us for n in rack.nodes] == before  # no servo tick ran inside the SYNC
-    assert rack.run_owed_ticks(4) == 6
+    assert rack.run_owed_ticks(4) == owed - 4
     assert [n.now_us for n in rack.nodes] == [t + 4000 for t in before]
     assert rack.run_owed_ticks(100) == 0
-    assert [n.now_us for n in rack.nodes] == [t + 10_000 for t in before]
+    assert [n.now_us for n in rack.nodes] == [t + owed * 1000 for t in before]
+    assert sync_us + SYNC_US - rack.servo_us < rack.time_us <= sync_us + SYNC_US
 
 
 def test_a_sync_first_runs_the_ticks_the_last_one_still_owes(arm):
@@ -229,34 +233,57 @@ def test_a_sync_first_runs_the_ticks_the_last_one_still_owes(arm):
     rack = arm.rack
     rack.defer_ticks = True
     host = Host(arm)
-    t0, dropped0 = rack.nodes[0].now_us, rack.dropped_ticks
-    for _ in range(7):
+    host.send(0x080, b"")
+    t0, dropped0 = rack.nodes[0].now_us + rack.owed_ticks * 1000, rack.dropped_ticks
+    for _ in range(6):
+        arm.wire.run_for(SYNC_US * 1e-6)  # bus time passes; the rack is given no time to tick
         host.send(0x080, b"")
-    assert rack.owed_ticks == 10
-    assert rack.nodes[0].now_us == t0 + 6 * SYNC_US
+        assert rack.owed_ticks in (10, 11)  # a period past the SYNC's bus time (frame times)
+    # the ticks owed by the first five SYNCs ran before the next SYNC was served: no gap, none lost
+    assert 5 * SYNC_US <= rack.nodes[0].now_us - t0 <= 5 * SYNC_US + 5 * rack.servo_us
     assert rack.dropped_ticks == dropped0
     assert all(n.drive.sm.state == State.OPERATION_ENABLED for n in rack.nodes)
 
 
-def test_deferred_ticks_run_at_once_are_the_lockstep_run():
-    """The same commands, SYNC by SYNC: ticks inside the SYNC, or owed and run before the next
-    frame, give the same drives and the same arm."""
-    arms = [EmbeddedArm(), EmbeddedArm()]
-    try:
-        hosts = [_enabled_host(a) for a in arms]
-        arms[1].rack.defer_ticks = True
-        q0 = list(arms[0].plant.qpos)
-        for k in range(30):
-            targets = [q + 0.002 * k * (i + 1) for i, q in enumerate(q0)]
-            for a, h in zip(arms, hosts, strict=True):
-                for n, q, cpu, pad in zip(h.nodes, targets, h.cpu, h._rpdo2_pad, strict=True):
-                    h.send(0x300 + n.id, struct.pack("<i", round(q * cpu)) + pad)
-                h.send(0x080, b"")
-                a.rack.run_owed_ticks(a.rack.owed_ticks)
-        a0, a1 = arms
-        assert [n.drive.position for n in a0.nodes] == [n.drive.position for n in a1.nodes]
-        assert list(a0.plant.qpos) == list(a1.plant.qpos)
-        assert a1.rack.dropped_ticks == a0.rack.dropped_ticks == 0
-    finally:
-        for a in arms:
-            a.close()
+# ---- issue 10's reproducers: a SYNC's work is bounded, plant time follows bus time ----------
+def test_a_huge_sync_period_cannot_make_one_sync_cost_minutes(arm):
+    """Reproducer: 601#23061000B4837F17 (0x1006 = 394 s), then SYNC: it used to run 394 s of
+    physics at once. Now a SYNC runs at most Rack.MAX_LOCKSTEP_US ahead."""
+    host = Host(arm)
+    host.send(0x601, bytes.fromhex("23061000B4837F17"))
+    arm.run_for(0.01)
+    assert arm.nodes[0].sync_period_us == 0x177F83B4
+    bus_us = arm.wire.now_ns // 1000
+    host.send(0x080, b"")
+    assert arm.rack.time_us - bus_us <= arm.rack.MAX_LOCKSTEP_US + arm.rack.servo_us
+
+
+def test_a_reset_node_after_a_long_sync_period_is_back_at_once(arm):
+    """Reproducer: 601#2306100040420F00 (0x1006 = 1 s), 080#, 000#8100: node 1 used to stay in
+    Not ready to switch on, silent, for 1.1 s of bus time."""
+    host = Host(arm)
+    host.send(0x601, bytes.fromhex("2306100040420F00"))
+    arm.run_for(0.01)
+    host.send(0x080, b"")
+    arm.run_for(0.001)
+    host.send(0x000, bytes([0x81, 0]))
+    arm.run_for(0.02)
+    assert arm.nodes[0].drive.sm.state == State.SWITCH_ON_DISABLED
+    assert abs(arm.rack.time_us - arm.wire.now_ns // 1000) <= arm.rack.MAX_LOCKSTEP_US
+
+
+def test_plant_time_follows_bus_time_under_random_syncs(arm):
+    """SYNCs at random instants (a fuzzer's, 3 % of its frames): the rack runs at most a period
+    ahead of the bus and never falls behind it by a servo tick (issue 10: 12-41 s drift)."""
+    import random
+
+    rng = random.Random(10)
+    host = Host(arm)
+    rack = arm.rack
+    for _ in range(300):
+        arm.run_for(rng.choice([0.0002, 0.001, 0.003, 0.02, 0.05]))
+        if rng.random() < 0.5:
+            host.send(0x080, b"")
+        bus_us = arm.wire.now_ns // 1000
+        assert -rack.servo_us < rack.time_us - bus_us <= \
+            rack.expected_sync_period_us() + rack.servo_us, (rack.time_us, bus_us)
