@@ -62,7 +62,7 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
     nodes = [net.add_node(canopen.RemoteNode(i, str(DEFAULT_EDS))) for i in range(1, 7)]
     time.sleep(0.3)  # candump and the master are listening before the drives boot
     sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--interface", "socketcan",
-                            "--channel", "vcan0", "--out", str(tmp_path / "sim-run")],
+                            "--channel", "vcan0", "--out", str(tmp_path / "sim-run"), "--no-plots"],
                            cwd=ROOT, stderr=subprocess.PIPE, text=True,
                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
@@ -135,6 +135,13 @@ def test_hal_sim_serves_a_canopen_master_on_vcan0(tmp_path):
     assert tpdos_so_far >= 0.9 * syncs_so_far, (tpdos_so_far, syncs_so_far)
     assert ["082", "10FF" + frames[[i for i, _ in frames].index("082")][1][4:]] in frames
     msgs = list(can.CanutilsLogReader(str(log)))  # python-can reads can-utils' format
+    # hal-sim's own run folder: what it received (the master's SYNCs) and sent (its TPDOs)
+    own = (tmp_path / "sim-run" / "candump.log").read_text().splitlines()
+    assert own and all(LINE.match(line) for line in own), own[:3]
+    own_ids = [int(line.split()[2].split("#")[0], 16) for line in own]
+    assert own_ids.count(0x080) >= 0.9 * ids.count(0x080) and 0x182 in own_ids
+    sim_summary = json.loads((tmp_path / "sim-run" / "summary.json").read_text())
+    assert sim_summary["job"] == "hal-sim" and sim_summary["syncs"] == own_ids.count(0x080)
     assert len(msgs) == len(lines)
     # hal-hil decode reads what candump captured: the SDO writes this test made, by value
     out = subprocess.run([sys.executable, "-m", "hal_hil.cli", "decode", str(log), "--json",

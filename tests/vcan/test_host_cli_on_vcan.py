@@ -40,7 +40,7 @@ class Rig:
         self.sim = subprocess.Popen(
             [sys.executable, "-m", "sim_bridge.cli", "--config", str(ROOT / "configs" / rack),
              "--interface", "socketcan", "--channel", "vcan0",
-             "--out", str(tmp_path / "sim-run")], cwd=ROOT,
+             "--out", str(tmp_path / "sim-run"), "--no-plots"], cwd=ROOT,
             stderr=subprocess.PIPE, text=True, env=ENV)
         time.sleep(2.5)  # hal-sim up (its boot-ups are missed: the host resets the nodes)
 

@@ -37,7 +37,7 @@ def test_host_moves_the_arm_served_by_hal_sim(tmp_path):
     with log.open("w") as out:
         candump = subprocess.Popen(CANDUMP, stdout=out)
     sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--interface", "socketcan",
-                            "--channel", "vcan0", "--out", str(tmp_path / "sim-run")],
+                            "--channel", "vcan0", "--out", str(tmp_path / "sim-run"), "--no-plots"],
                            cwd=ROOT, stderr=subprocess.PIPE, text=True,
                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
     bus = can.Bus(interface="socketcan", channel="vcan0")
