@@ -80,6 +80,9 @@ def fuzz(frames: int, seed: int = 0, progress=None) -> FuzzReport:
     level = rack_log.level
     rack_log.setLevel(logging.ERROR)  # SYNC lost / found again, thousands of times: expected
     arm = EmbeddedArm()
+    # the fuzzer reads nothing back: without a listener the host side's receive queue would
+    # keep every frame the rack sent (an in-process bus queues for recv() without bound)
+    arm.host_bus.add_listener(lambda m: None)
     try:
         ids = [n.id for n in arm.nodes]
         t0 = time.perf_counter()
