@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import shutil
 import struct
 import sys
 import time
@@ -140,9 +139,8 @@ def run(sync_ms: float, duration: float, candump: str | None,
              "brakes_applied": int(braked)}
     run_job.finish(folder, "hal-arm-demo", exit_status=rc, bitrate=arm.config.bitrate,
                    facts=facts, wall_s=time.monotonic() - t0, simulated_s=simulated,
-                   plots=plots)
+                   plots=plots, copy_log_to=candump)
     if candump:
-        shutil.copyfile(folder / run_job.LOG_NAME, candump)
         print(f"candump log written to {candump}")
     print(f"run folder: {folder}")
     return rc

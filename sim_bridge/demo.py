@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import shutil
 import struct
 import sys
 import time
@@ -105,9 +104,8 @@ def run(gravity: float, candump: str | None, out: Path | None = None,
              "brake": "applied" if brake else "released"}
     run_job.finish(folder, "hal-drive-demo", exit_status=0 if ok else 1, bitrate=BITRATE,
                    facts=facts, wall_s=time.monotonic() - t0, simulated_s=link.now_us * 1e-6,
-                   plots=plots)
+                   plots=plots, copy_log_to=candump)
     if candump:
-        shutil.copyfile(folder / run_job.LOG_NAME, candump)
         print(f"candump log written to {candump}")
     print(f"run folder: {folder}")
     return 0 if ok else 1

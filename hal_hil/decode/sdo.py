@@ -169,18 +169,38 @@ class SdoChannel:
         return self._done(t, bytes(t.data), notes)
 
     # ---- client -> server ----------------------------------------------------------------
-    def request(self, data: bytes) -> SdoStep:
+    def _frame_head(self, data: bytes, kind: str, blocks_of: str,
+                    side: str) -> SdoStep | None:
+        """What both directions read first: a frame that is no SDO frame, a sub-block's
+        segment of a block transfer (``blocks_of``: the service whose data this side sends),
+        an abort by ``side``; None for anything else."""
         if len(data) != 8:
-            return self._step("request", "", "invalid",
+            return self._step(kind, "", "invalid",
                               f"{len(data)} data bytes (an SDO frame has 8): ignored")
+        t = self.t
+        if t is not None and t.mode == "block" and t.service == blocks_of \
+                and t.phase == "blocks" and data[0] != 0x80:
+            return self._block_segment(t, data[0], data)
+        if data[0] >> 5 == 4:
+            return self._abort(data, side)
+        return None
+
+    def _segmented_initiate(self, service: str, data: bytes, index: int,
+                            sub: int) -> SdoStep:
+        size = _U32.unpack_from(data, 4)[0] if data[0] & 1 else None
+        self.t = _Transfer(service, "segmented", index, sub, size)
+        return self._step(service, "segmented", "initiate",
+                          f"{self.nd.label(index, sub)}, segmented"
+                          + (f", {size} bytes" if size is not None else ""),
+                          **self._obj(index, sub), size=size)
+
+    def request(self, data: bytes) -> SdoStep:
+        head = self._frame_head(data, "request", "write", "client")
+        if head is not None:
+            return head
         b = data[0]
         t = self.t
-        if t is not None and t.mode == "block" and t.service == "write" \
-                and t.phase == "blocks" and b != 0x80:
-            return self._block_segment(t, b, data)
         ccs = b >> 5
-        if ccs == 4:
-            return self._abort(data, "client")
         if ccs == 1:
             _, index, sub = _HEAD.unpack_from(data)
             if b & 2:  # expedited
@@ -194,12 +214,7 @@ class SdoChannel:
                                {"service": "write", "mode": "expedited", "step": "request",
                                 "index": index, "sub": sub, "name": nd.name(index, sub),
                                 "value": jsonable(value)})
-            size = _U32.unpack_from(data, 4)[0] if b & 1 else None
-            self.t = _Transfer("write", "segmented", index, sub, size)
-            return self._step("write", "segmented", "initiate",
-                              f"{self.nd.label(index, sub)}, segmented"
-                              + (f", {size} bytes" if size is not None else ""),
-                              **self._obj(index, sub), size=size)
+            return self._segmented_initiate("write", data, index, sub)
         if ccs == 0:
             if t is None or t.service != "write" or t.mode != "segmented":
                 return self._step("write", "segmented", "segment",
@@ -262,17 +277,12 @@ class SdoChannel:
 
     # ---- server -> client ----------------------------------------------------------------
     def response(self, data: bytes) -> SdoStep:
-        if len(data) != 8:
-            return self._step("response", "", "invalid",
-                              f"{len(data)} data bytes (an SDO frame has 8): ignored")
+        head = self._frame_head(data, "response", "read", "server")
+        if head is not None:
+            return head
         b = data[0]
         t = self.t
-        if t is not None and t.mode == "block" and t.service == "read" \
-                and t.phase == "blocks" and b != 0x80:
-            return self._block_segment(t, b, data)
         scs = b >> 5
-        if scs == 4:
-            return self._abort(data, "server")
         if scs == 3:
             _, index, sub = _HEAD.unpack_from(data)
             if t is not None and t.service == "write" and t.index == index and t.sub == sub:
@@ -298,12 +308,7 @@ class SdoChannel:
                 n = 4 - (b >> 2 & 3) if b & 1 else 4
                 self.t = None
                 return self._complete("read", "expedited", index, sub, data[4:4 + n])
-            size = _U32.unpack_from(data, 4)[0] if b & 1 else None
-            self.t = _Transfer("read", "segmented", index, sub, size)
-            return self._step("read", "segmented", "initiate",
-                              f"{self.nd.label(index, sub)}, segmented"
-                              + (f", {size} bytes" if size is not None else ""),
-                              **self._obj(index, sub), size=size)
+            return self._segmented_initiate("read", data, index, sub)
         if scs == 0:
             if t is None or t.service != "read" or t.mode != "segmented":
                 return self._step("read", "segmented", "segment",

@@ -10,6 +10,7 @@ reads it back, so a summary is reproducible from the folder it sits in.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 from hal_hil.run import folder as run_folder
@@ -24,24 +25,25 @@ def start(out: Path | None, job: str, root: Path = Path("runs")) -> Path:
 
 
 def finish(folder: Path, job: str, *, exit_status: int, bitrate: int, facts: dict,
-           wall_s: float, simulated_s: float | None = None, plots: bool = True) -> dict:
+           wall_s: float, simulated_s: float | None = None, plots: bool = True,
+           copy_log_to: str | Path | None = None) -> dict:
     """Summarise the job from its facts and its log; write the summary (and the bus-load
-    plot unless ``plots`` is false). Returns the summary."""
+    plot unless ``plots`` is false); copy the log to ``copy_log_to`` (a ``--candump FILE``)
+    if given. Returns the summary."""
     bus = run_summary.read_log(folder / LOG_NAME, bitrate)
     s = {
-        "job": job, "exit_status": exit_status, **facts, "emcy": bus.emcy,
-        "bus": {"frames": bus.frames, "mean_load": round(bus.mean, 4),
-                "peak_load": round(bus.peak, 4), "window_s": bus.window_s},
+        "job": job, "exit_status": exit_status, **facts, "emcy": bus.emcy, "bus": bus.as_dict(),
         "wall_s": round(wall_s, 3),
         "simulated_s": None if simulated_s is None else round(simulated_s, 6),
         "real_time_factor": round(simulated_s / wall_s, 2) if simulated_s and wall_s else None,
     }
-    (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
-    (folder / "summary.txt").write_text(text(s))
+    run_summary.write(folder, s, text)
     if plots and bus.load:
         from hal_hil.run import plots as run_plots  # matplotlib: seconds to import
 
         run_plots.bus_load(folder, bus)
+    if copy_log_to:
+        shutil.copyfile(folder / LOG_NAME, copy_log_to)
     return s
 
 
@@ -53,11 +55,7 @@ def text(s: dict) -> str:
         if key not in skip:
             shown = value if isinstance(value, str | int | float) else json.dumps(value)
             lines.append(f"{key}: {shown}")
-    lines.append(f"EMCY: {len(s['emcy'])}" + "".join(
-        f"; node {e['node']} {e['code']} at {e['bus_s']:.3f} s" for e in s["emcy"][:5]))
-    b = s["bus"]
-    lines.append(f"bus: {b['frames']} frames, load mean {b['mean_load']:.1%}, peak "
-                 f"{b['peak_load']:.1%} per {b['window_s'] * 1e3:g} ms")
+    lines.extend(run_summary.bus_lines(s))
     rtf = s["real_time_factor"]
     lines.append(f"wall {s['wall_s']:.2f} s" + (f", simulated {s['simulated_s']:.2f} s"
                                                  if s["simulated_s"] is not None else "")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,6 +41,11 @@ class BusLoad:
     @property
     def peak(self) -> float:
         return max(self.load, default=0.0)
+
+    def as_dict(self) -> dict:
+        """The summary's ``bus`` entry."""
+        return {"frames": self.frames, "mean_load": round(self.mean, 4),
+                "peak_load": round(self.peak, 4), "window_s": self.window_s}
 
 
 def read_log(path: Path, bitrate: int, window_s: float = LOAD_WINDOW_S) -> BusLoad:
@@ -89,8 +95,7 @@ def summarise(program: ProgramRuntime, recorder: Recorder, bus: BusLoad, *, sour
         "tracking_error": {n: {k: (round(v, 9) if isinstance(v, float) else v)
                                for k, v in e.items()} for n, e in recorder.tracking().items()},
         "emcy": bus.emcy,
-        "bus": {"frames": bus.frames, "mean_load": round(bus.mean, 4),
-                "peak_load": round(bus.peak, 4), "window_s": bus.window_s},
+        "bus": bus.as_dict(),
         "program_t0_bus_s": round(program.t0, 6), "program_s": round(sim_s, 6),
         "wall_s": round(wall_s, 3),
         "real_time_factor": round(virtual_s / wall_s, 2) if virtual_s and wall_s else None,
@@ -113,11 +118,7 @@ def text(summary: dict) -> str:
     if worst:
         lines.append("tracking error, worst (rms): " + ", ".join(
             f"{n} {e['max']:.2e} ({e['rms']:.1e})" for n, e in worst.items() if e["samples"]))
-    lines.append(f"EMCY: {len(summary['emcy'])}" + "".join(
-        f"; node {e['node']} {e['code']} at {e['bus_s']:.3f} s" for e in summary["emcy"][:5]))
-    b = summary["bus"]
-    lines.append(f"bus: {b['frames']} frames, load mean {b['mean_load']:.1%}, peak "
-                 f"{b['peak_load']:.1%} per {b['window_s'] * 1e3:g} ms")
+    lines.extend(bus_lines(summary))
     rtf = summary["real_time_factor"]
     lines.append(f"{summary['program_s']:.2f} s of program in {summary['wall_s']:.2f} s wall"
                  + (f" ({rtf}x real time)" if rtf else "")
@@ -125,6 +126,17 @@ def text(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write(folder: Path, summary: dict) -> None:
+def bus_lines(summary: dict) -> list[str]:
+    """The EMCY and bus-load lines of a summary's text (a program run's or a job's)."""
+    b = summary["bus"]
+    return [f"EMCY: {len(summary['emcy'])}" + "".join(
+                f"; node {e['node']} {e['code']} at {e['bus_s']:.3f} s"
+                for e in summary["emcy"][:5]),
+            f"bus: {b['frames']} frames, load mean {b['mean_load']:.1%}, peak "
+            f"{b['peak_load']:.1%} per {b['window_s'] * 1e3:g} ms"]
+
+
+def write(folder: Path, summary: dict, render: Callable[[dict], str] = text) -> None:
+    """``summary.json``, and ``summary.txt`` as ``render`` reads it for a person."""
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (folder / "summary.txt").write_text(text(summary))
+    (folder / "summary.txt").write_text(render(summary))
