@@ -173,9 +173,9 @@ class DriveSdoServer(SdoServer):
         switch protocols only when the client allows it: protocol switch threshold (byte 5)
         non-zero and the object no larger than it; else this server, which has no block
         upload, aborts with 0x05040001 (command specifier not valid)."""
-        command, index, subindex, _blksize, pst = struct.unpack_from("<BHBBB", data)
+        command, index, subindex, blksize, pst = struct.unpack_from("<BHBBB", data)
         self._index, self._subindex = index, subindex
-        if command & 0x03 or not 1 <= _blksize <= 127:  # a sub-command or size of a
+        if command & 0x03 or not 1 <= blksize <= 127:  # a sub-command or size of a
             self.abort(ABORT_COMMAND)                     # transfer that does not exist
             return
         if pst:

@@ -198,8 +198,6 @@ class Rack:
         lag = now_us - self.time_us
         if lag <= self.max_lag_us:
             return
-        self._drop_owed(self.owed_ticks)
-        lag = now_us - self.time_us
         skipped = (lag - keep_us) // self.servo_us
         if not self.dropped_ticks:
             logger.warning("rack fell %.0f ms behind the clock: skipping ahead", lag / 1000)
@@ -222,17 +220,6 @@ class Rack:
     (and the same run gives the same log)."""
     owed_ticks = 0
 
-    def _drop_owed(self, ticks: int) -> None:
-        """Give up ``ticks`` owed ticks: rack time moves on without them."""
-        ticks = min(ticks, self.owed_ticks)
-        if ticks <= 0:
-            return
-        if not self.dropped_ticks:
-            logger.warning("rack cannot keep up with SYNC: dropping servo ticks")
-        self.owed_ticks -= ticks
-        self.dropped_ticks += ticks
-        self.time_us += ticks * self.servo_us
-
     def run_owed_ticks(self, limit: int) -> int:
         """Run up to ``limit`` owed servo ticks; how many are still owed."""
         n = min(limit, self.owed_ticks)
@@ -252,8 +239,7 @@ class Rack:
             # SYNC-locked: time moves on each SYNC. In virtual time also once the bus's time
             # has passed what the last SYNC ran ahead: plant time never lags bus time (a SYNC
             # late or missing still leaves heartbeats, brakes and timers running)
-            if self._channel is not None and not self.defer_ticks and \
-                    self.time_us + self.servo_us <= now:
+            if self._ticks_to_bus_time() and self.time_us + self.servo_us <= now:
                 self._catch_up(now)
                 self._report_states()
             return
@@ -293,10 +279,14 @@ class Rack:
             return self.time_us + max(self.servo_us, coarse_us)
         period = self.expected_sync_period_us()
         watchdog = self.last_sync_us + round(period * self.config.sync_timeout_periods) + 1
-        if self._channel is not None and not self.defer_ticks:  # virtual: where the
-            # look-ahead runs out (poll ticks from there to the bus's time)
+        if self._ticks_to_bus_time():  # also where the look-ahead runs out
             return min(watchdog, self.time_us + self.servo_us)
         return watchdog
+
+    def _ticks_to_bus_time(self) -> bool:
+        """Virtual time, ticks not deferred: while SYNC-locked, ``poll`` also ticks from the
+        end of the last SYNC's look-ahead on to the bus's time."""
+        return self._channel is not None and not self.defer_ticks
 
     def _free_run_tick(self) -> None:
         self._free_run_armed = False
