@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import struct
 
+import pytest
+
 from firmware_model.object_store import ABORT_COMMAND, ABORT_TIMED_OUT, SDO_TIMEOUT_S
 from tests.conftest import NODE_ID
 
@@ -27,24 +29,16 @@ def open_block_download(rig) -> None:
     assert answers(rig, k)[0][0] == 0xA4  # the server's block size: the transfer is open
 
 
-def test_an_open_transfer_ends_with_reset_node(rig):
-    """Reproducer: block download initiate, NMT reset node, then an upload must be answered."""
+@pytest.mark.parametrize("nmt", [0x81, 0x82], ids=["reset node", "reset communication"])
+def test_an_open_transfer_ends_with_a_reset(rig, nmt):
+    """Reproducer: block download initiate, NMT reset, then an upload must be answered."""
     open_block_download(rig)
-    rig.link.deliver(0x000, bytes([0x81, NODE_ID]))
+    rig.link.deliver(0x000, bytes([nmt, NODE_ID]))
     rig.run(0.01)
     k = len(rig.link.frames)
     rig.link.deliver(SDO_RX, UPLOAD_DEVICE_TYPE)
     got = answers(rig, k)
     assert len(got) == 1 and got[0][:4] == bytes([0x43, 0x00, 0x10, 0x00]), got
-
-
-def test_an_open_transfer_ends_with_reset_communication(rig):
-    open_block_download(rig)
-    rig.link.deliver(0x000, bytes([0x82, NODE_ID]))
-    rig.run(0.01)
-    k = len(rig.link.frames)
-    rig.link.deliver(SDO_RX, UPLOAD_DEVICE_TYPE)
-    assert answers(rig, k)[0][:4] == bytes([0x43, 0x00, 0x10, 0x00])
 
 
 def test_a_stalled_transfer_is_aborted_with_sdo_timed_out_and_the_server_is_free(rig):

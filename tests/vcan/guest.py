@@ -18,9 +18,14 @@ third of the guest's CPU by themselves, the host at 20 ms SYNC about half. So th
 
 from __future__ import annotations
 
+import re
+import socket
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
+LINE = re.compile(r"^\(\d{10}\.\d{6}\) vcan0 [0-9A-F]{3}#[0-9A-F]*$")  # a candump -L line
 SYNC_US = 40000
 SYNCS_IN_2_S = 2_000_000 // SYNC_US  # at least this many SYNCs: a move of 2 s or more ran
 NODE_TIMEOUT_MS = 3000
@@ -48,3 +53,21 @@ def robot_config(tmp_path: Path, name: str, model: bool = False) -> Path:
     p.write_text(text)
     _copy_files(tmp_path)
     return p
+
+
+def vcan0_up() -> bool:
+    """Can this process bind a raw CAN socket to vcan0?"""
+    try:
+        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+        s.bind(("vcan0",))
+        s.close()
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+def skip_module_unless_vcan0() -> None:
+    """At a vcan test module's top: skip the whole module where there is no vcan0."""
+    if not vcan0_up():
+        pytest.skip("no SocketCAN vcan0 here: run this tier with tools/vcan-vm",
+                    allow_module_level=True)

@@ -6,40 +6,23 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
-import socket
 import struct
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import can
 import canopen
 import pytest
 
 from firmware_model import DEFAULT_EDS
-from tests.vcan.guest import CANDUMP
+from tests.vcan.guest import CANDUMP, LINE, ROOT, skip_module_unless_vcan0
 
 pytestmark = pytest.mark.vcan
-ROOT = Path(__file__).resolve().parents[2]
-LINE = re.compile(r"^\(\d{10}\.\d{6}\) vcan0 [0-9A-F]{3}#[0-9A-F]*$")
 
 
-def _vcan_up() -> bool:
-    try:
-        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
-        s.bind(("vcan0",))
-        s.close()
-        return True
-    except (OSError, AttributeError):
-        return False
-
-
-if not _vcan_up():
-    pytest.skip("no SocketCAN vcan0 here: run this tier with tools/vcan-vm",
-                allow_module_level=True)
+skip_module_unless_vcan0()
 
 
 def wait_for(pred, timeout: float, what: str) -> None:

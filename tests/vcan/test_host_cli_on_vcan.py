@@ -18,16 +18,19 @@ import can
 import pytest
 
 from hal_hil import cia402
-from tests.vcan.guest import CANDUMP, SYNCS_IN_2_S, robot_config
-from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
+from tests.vcan.guest import (
+    CANDUMP,
+    LINE,
+    ROOT,
+    SYNCS_IN_2_S,
+    robot_config,
+    skip_module_unless_vcan0,
+)
 
 pytestmark = pytest.mark.vcan
-ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
-if not _vcan_up():
-    pytest.skip("no SocketCAN vcan0 here: run this tier with tools/vcan-vm",
-                allow_module_level=True)
+skip_module_unless_vcan0()
 
 
 class Rig:

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import can
 import numpy as np
@@ -19,15 +18,19 @@ from hal_hil.config import load_robot_config
 from hal_hil.master import Master
 from hal_hil.motion import STARTED, TERMINATED, MotionRuntime
 from hal_hil.trajectory import GoTable, Via
-from tests.vcan.guest import CANDUMP, SYNC_US, SYNCS_IN_2_S, robot_config
-from tests.vcan.test_hal_sim_on_vcan import LINE, _vcan_up
+from tests.vcan.guest import (
+    CANDUMP,
+    LINE,
+    ROOT,
+    SYNC_US,
+    SYNCS_IN_2_S,
+    robot_config,
+    skip_module_unless_vcan0,
+)
 
 pytestmark = pytest.mark.vcan
-ROOT = Path(__file__).resolve().parents[2]
 
-if not _vcan_up():
-    pytest.skip("no SocketCAN vcan0 here: run this tier with tools/vcan-vm",
-                allow_module_level=True)
+skip_module_unless_vcan0()
 
 
 def test_host_moves_the_arm_served_by_hal_sim(tmp_path):

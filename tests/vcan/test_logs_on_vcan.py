@@ -8,20 +8,15 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import can
 import pytest
 
-from tests.vcan.guest import CANDUMP
-from tests.vcan.test_hal_sim_on_vcan import _vcan_up
+from tests.vcan.guest import CANDUMP, ROOT, skip_module_unless_vcan0
 
 pytestmark = pytest.mark.vcan
-ROOT = Path(__file__).resolve().parents[2]
 
-if not _vcan_up():
-    pytest.skip("no SocketCAN vcan0 here: run this tier with tools/vcan-vm",
-                allow_module_level=True)
+skip_module_unless_vcan0()
 
 
 def test_canplayer_plays_our_log_as_candump_records_it(tmp_path):
