@@ -34,6 +34,7 @@ from hal_hil import cia402
 from hal_hil.clock import Clock, HostTimeoutError
 from hal_hil.config import RobotConfig
 from hal_hil.drives import (
+    STATUSWORD,
     DriveProfileError,
     Pdo,
     capabilities,
@@ -455,6 +456,9 @@ class Master:
         with contextlib.suppress(HostTimeoutError):
             clock.wait_until(lambda: all(off(lk) for lk in links), timeout_s,
                              "every drive's power stage off")
+        for lk in links:
+            if not off(lk):
+                self._statusword_by_sdo(lk)
         problems = []
         for lk in links:
             if lk.silent() and not lk.disabled_seen():
@@ -465,6 +469,14 @@ class Master:
         for p in problems:
             logger.error("%s", p)
         return problems
+
+    def _statusword_by_sdo(self, link: JointLink) -> None:
+        """A drive's TPDOs can stop while it lives (its SYNC lost, it left Operational): its
+        statusword 0x6041 is always readable by SDO, so ask before calling it unconfirmed."""
+        try:
+            link.values[STATUSWORD] = int(self.read(link, STATUSWORD))
+        except MasterError as exc:
+            logger.error("%s", exc)
 
     def close(self) -> None:
         """Stop every drive the host commanded, then SYNC, then the heartbeat (last)."""
