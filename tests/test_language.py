@@ -161,6 +161,20 @@ def test_units_are_converted_to_si() -> None:
     assert code.at(0).op == "PAUSE" and code.at(0).args == (("num", 0.5),)
 
 
+def test_velocity_units() -> None:
+    code = compile_("SCALAR a = 20 deg/s, b = 0.5 rad/s, c = 3 mm/s, d = 0.1 m/s, e = 0.1 m/s / 2;\n"
+                    "MONITOR fast: ON ABS(VELOCITY(j1_waist)) > 20 deg/s DO STOP ARM;\n"
+                    "MONITOR slow: ON VELOCITY(j3_boom) < 5 mm/s DO STOP ARM;")
+    v = code.variables
+    assert v["a"] == pytest.approx(math.radians(20)) and v["b"] == 0.5
+    assert v["c"] == pytest.approx(0.003) and (v["d"], v["e"]) == (0.1, 0.05)
+    assert monitor(code, "fast")[1].condition[3] == ("num", pytest.approx(math.radians(20)))
+    with pytest.raises(CompileError, match=r"t.al:1:39: cannot compare an angular velocity "
+                                           r"\(ABS\(VELOCITY\(j1_waist\)\)\) with a linear "
+                                           r"velocity \(3 mm/s\)"):
+        compile_("MONITOR m: ON ABS(VELOCITY(j1_waist)) > 3 mm/s DO STOP ARM;")
+
+
 def test_cobegin_branches_are_processes() -> None:
     code = compile_("EVENT e;\nCOBEGIN\n  SIGNAL e;\n  BEGIN WAIT e; PRINT 1; END;\nCOEND;\n")
     assert [(i.op, *i.args, i.pos) for i in code.instructions[:3]] == [
@@ -249,7 +263,7 @@ ERRORS = [
     ("IF 1 < 2 THEN PRINT 1 ELSE;", 1, 27, "expected a statement, got ';'"),
     ("SCALAR x;\nx = ;", 2, 5, "expected an expression, got ';'"),
     # names
-    ("MOVE foo TO (1 deg) WITH DURATION = 1 s;", 1, 6, "unknown group 'foo'"),
+    ("MOVE foo TO (1 deg) WITH DURATION = 1 s;", 1, 6, "unknown joint or group 'foo'"),
     ("WAIT e;", 1, 6, "unknown event 'e'"),
     ("x = 1;", 1, 1, "unknown variable 'x'"),
     ("ENABLE m;", 1, 8, "unknown monitor 'm'"),

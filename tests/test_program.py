@@ -222,3 +222,58 @@ PRINT "took it, left", SIGNALS(go);
     prints = [x for x in lines if not x.startswith("[")]
     assert prints == ["monitor saw go at 1", "took it, left 0"]
     assert any("monitor seen fired" in x for x in lines)
+
+
+# ---- written as programs: STOP of a device, a failing monitor, TORQUE of an unmapped drive ----
+
+def _run_text(tmp_path, text: str, robot=CONFIGS / "robot.yaml"):
+    from hal_hil.language import compile_file
+
+    path = tmp_path / "t.al"
+    path.write_text(text)
+    lines: list[str] = []
+    with EmbeddedRobot(robot) as robot_, MotionRuntime.running(robot_.master) as rt:
+        pr = ProgramRuntime(compile_file(path, robot_.config.joints), rt, out=lines.append)
+        try:
+            pr.run(timeout_s=30)
+        finally:
+            brakes = [n.drive.brake.is_closed for n in robot_.arm.nodes]
+    return pr, lines, brakes
+
+
+def test_stop_of_one_joint_stops_its_whole_device(tmp_path):
+    # the seed's STOP acts on a device: half of a MOVE ARM cannot go on without the rest
+    pr, lines, _ = _run_text(tmp_path, "COBEGIN\n"
+                             "  MOVE ARM TO (20 deg, 10 deg, 100 mm, 10 deg, 10 deg, 10 deg)"
+                             " WITH DURATION = 1 s;\n"
+                             "  BEGIN PAUSE 0.3 s; STOP j1_waist; END;\nCOEND;\n")
+    (r,) = pr.history
+    assert set(r.device.status().values()) == {STARTED | STOPPED}
+    assert r.device.stopped_by == "STOP j1_waist"
+
+
+def test_a_monitor_whose_condition_fails_stops_the_move_and_names_its_place(tmp_path):
+    with pytest.raises(ProgramError, match=r"t.al:2:47: monitor on@2:47: division by zero"):
+        _run_text(tmp_path, "SCALAR x = 0;\nMOVE j1_waist TO (10 deg) WITH DURATION = 1 s ON "
+                  "1 / x > 2 DO STOP;\nPRINT \"after\";\n")
+
+
+def test_torque_of_a_drive_that_does_not_report_it_is_refused_before_anything_moves(tmp_path):
+    with EmbeddedRobot() as robot, MotionRuntime.running(robot.master) as rt:
+        from hal_hil.language import compile_program
+
+        code = compile_program("MOVE j1_waist TO (10 deg) WITH DURATION = 1 s\n"
+                               "  ON ABS(TORQUE(j2_shoulder)) > 40 N*m DO STOP;\n",
+                               "t.al", robot.config.joints)
+        with pytest.raises(ProgramError, match=r"^t.al:2:3: TORQUE\(j2_shoulder\): "
+                                               r"j2_shoulder's drive does not report"):
+            ProgramRuntime(code, rt)
+        assert not robot.master.was_enabled
+
+
+def test_a_move_is_said_started_at_its_start_sync(tmp_path):
+    pr, lines, _ = _run_text(tmp_path, "MOVE j1_waist TO (5 deg) WITH DURATION = 0.2 s;\n")
+    (r,) = pr.history
+    (started,) = [x for x in lines if "started on SYNC" in x]
+    assert started.startswith(f"[{r.started_at - pr.t0:7.3f} s]")
+    assert started.endswith("j1_waist STARTED|RUNNING")

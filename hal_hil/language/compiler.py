@@ -102,7 +102,8 @@ class _Compiler(u.ExpressionChecker):
         decl = self.names.get(name.lower())
         ok = {"group": ("group", "joint")}.get(kind, (kind,))
         if decl is None:
-            raise self.err(ident.pos, f"unknown {kind} '{name}'")
+            what = "joint or group" if kind == "group" else kind  # a group may be one joint
+            raise self.err(ident.pos, f"unknown {what} '{name}'")
         if decl.kind not in ok:
             hint = f"; THETA({decl.canon}) is its position" if decl.kind == "joint" else ""
             raise self.err(ident.pos, f"'{name}' is {_ARTICLE[decl.kind]}, "

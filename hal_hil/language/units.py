@@ -46,6 +46,10 @@ UNITS: dict[str, tuple[float, Dim, str]] = {
     "n*m": (1.0, TORQUE, "N*m"),
     "nm": (1.0, TORQUE, "N*m"),
     "n": (1.0, FORCE, "N"),
+    "rad/s": (1.0, ANGULAR_VELOCITY, "rad/s"),
+    "deg/s": (math.pi / 180.0, ANGULAR_VELOCITY, "deg/s"),
+    "m/s": (1.0, LINEAR_VELOCITY, "m/s"),
+    "mm/s": (1e-3, LINEAR_VELOCITY, "mm/s"),
 }
 
 _NAMES = {
@@ -53,7 +57,8 @@ _NAMES = {
     FORCE: "a force", TORQUE: "a torque", ANGULAR_VELOCITY: "an angular velocity",
     LINEAR_VELOCITY: "a linear velocity",
 }
-_SI = {ANGLE: "rad", LENGTH: "m", TIME: "s", FORCE: "N", TORQUE: "N*m"}
+_SI = {ANGLE: "rad", LENGTH: "m", TIME: "s", FORCE: "N", TORQUE: "N*m",
+       ANGULAR_VELOCITY: "rad/s", LINEAR_VELOCITY: "m/s"}
 _BASE = ("rad", "m", "s", "N")
 
 

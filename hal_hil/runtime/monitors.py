@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from hal_hil.runtime.code import MonitorSpec
-from hal_hil.runtime.expressions import Environment, truth
+from hal_hil.runtime.expressions import Environment, ProgramError, truth
 from hal_hil.runtime.scheduler import ENABLE, KILL, Onid, Process
 
 
@@ -40,10 +40,14 @@ class Watch:
 
 class Monitors:
     """The scheduled checks. ``fire(watch)`` is called for each monitor whose condition holds
-    (the immediate action and posting the conclusion are the caller's)."""
+    (the immediate action and posting the conclusion are the caller's); ``failed(watch, why)``
+    for one whose condition cannot be evaluated (a division by zero, a quantity the drive does
+    not report): that monitor is dismissed, the others are still checked."""
 
     def __init__(self, specs: list[MonitorSpec], period_s: float,
-                 fire: Callable[[Watch], None]) -> None:
+                 fire: Callable[[Watch], None],
+                 failed: Callable[[Watch, str], None] | None = None) -> None:
+        self.failed = failed
         self.onids = [Onid(i) for i in range(len(specs))]
         self.specs = specs
         self.period_s = period_s
@@ -71,7 +75,16 @@ class Monitors:
                 del self.scheduled[opc]
                 continue
             self.checks += 1
-            if truth(w.spec.condition, env):
+            try:
+                holds = truth(w.spec.condition, env)
+            except (ProgramError, ArithmeticError, ValueError, LookupError, TypeError) as exc:
+                w.onid.status &= ~ENABLE
+                del self.scheduled[opc]
+                if self.failed is None:
+                    raise
+                self.failed(w, str(exc))
+                continue
+            if holds:
                 w.onid.status &= ~ENABLE
                 del self.scheduled[opc]
                 self.fire(w)

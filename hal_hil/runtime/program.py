@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from hal_hil.clock import HostTimeoutError
+from hal_hil.drives import TORQUE_ACTUAL
 from hal_hil.joint_drivers import ERROR, STOPPED, MoveError, status_text
 from hal_hil.motion import Device, MotionRuntime, Move
 from hal_hil.runtime.code import Code
@@ -68,7 +69,8 @@ class ProgramRuntime:
         self.period_s = m.cfg.sync_period_us * 1e-6
         self.out = out
         self.sched = Scheduler(on_start=self._start_monitor)
-        self.monitors = Monitors(code.monitors, self.period_s, self._fired)
+        self.monitors = Monitors(code.monitors, self.period_s, self._fired,
+                                 self._monitor_failed)
         self.interp = Interpreter(code, self.sched, self, self.monitors.onids)
         self.posted: deque[tuple] = deque()  # servo level -> interpreter level, in order
         self.running: list[Running] = []
@@ -82,8 +84,26 @@ class ProgramRuntime:
         self.t0 = self.clock.now()
         self.joint_index = {n: i for i, n in enumerate(motion.names)}
         self._checked = 0  # the last SYNC whose feedback the monitors were checked on
+        self._check_feedback_mapped()
         m.on_sync.append(self._servo_level)
         m.on_feedback.append(self._check_monitors)
+
+    def _check_feedback_mapped(self) -> None:
+        """Before anything moves: TORQUE(j) needs j's drive to report 0x6077 in a TPDO (the
+        layout the master configures); refuse the program at the first place that asks."""
+        code = self.code
+        places = [(ins.pos, a) for ins in code.instructions for a in ins.args]
+        places += [(m.pos, m.condition) for m in code.monitors]
+        places += [(v.pos, (v.goal, v.duration)) for mv in code.moves for v in mv.vias]
+        for (line, col), value in sorted(places, key=lambda x: x[0]):
+            for name in _torque_joints(value):
+                link = self.motion.drivers[self.joint_index[name]].link
+                if not any(e.index == TORQUE_ACTUAL for p in link.layout.tpdos.values()
+                           for e in p.entries):
+                    raise ProgramError(
+                        f"{code.source}:{line}:{col}: TORQUE({name}): {name}'s drive does not "
+                        "report its actual "
+                        "torque 0x6077 (map it: the joint's drive profile, pdo: tpdo2)")
 
     # ---- the environment of expressions -------------------------------------------------------
     def variable(self, name: str) -> float:
@@ -172,13 +192,16 @@ class ProgramRuntime:
         run = Running(device, record, group, times, thens)
         self.running.append(run)
         self.history.append(run)
-        self._note("move", f"MOVE {group} started on SYNC {device.start_sync}")
 
     def stop(self, group: str) -> None:
+        """The seed's STOP acts on devices: every device moving a joint of ``group`` stops,
+        all of its joints (a device's joints move together, so half a device cannot go on)."""
         joints = set(self._group(group))
         for r in list(self.running):  # (the servo level may be removing one meanwhile)
+            if not any(d.link.cfg.name in joints for d in r.device.drivers):
+                continue
             for d in r.device.drivers:
-                if d.running and d.link.cfg.name in joints:
+                if d.running:
                     d.stop()
                     r.device.stopped_by = r.device.stopped_by or f"STOP {group}"
 
@@ -197,15 +220,18 @@ class ProgramRuntime:
         with self._lock:
             self.monitors.start(onid)
 
-    def _note(self, kind: str, text: str) -> None:
-        self.log.append((self.now(), kind, text))
-        self.out(text if kind == "print" else f"[{self.now():7.3f} s] {text}")
+    def _note(self, kind: str, text: str, at: float | None = None) -> None:
+        """Logged and said with the program time it happened at (default: now)."""
+        t = self.now() if at is None else at - self.t0
+        self.log.append((t, kind, text))
+        self.out(text if kind == "print" else f"[{t:7.3f} s] {text}")
 
     # ---- servo level (each SYNC; never waits) -----------------------------------------------
     def _servo_level(self, k: int) -> None:
         for r in list(self.running):
             if k == r.device.start_sync:
                 r.started_at = self.clock.now()
+                self.posted.append(("started", r))
             self._then_points(r, k)
             self._overdue(r)
             dev = r.device
@@ -261,6 +287,18 @@ class ProgramRuntime:
                 d.stop()  # quick stop
                 d.status = (d.status & ~STOPPED) | ERROR
 
+    def _monitor_failed(self, w: Watch, why: str) -> None:
+        """A condition that cannot be evaluated is the program's error: every device stops
+        at once (the monitor guarded them), and the program ends with the place named."""
+        line, col = w.spec.pos
+        for r in list(self.running):
+            for d in r.device.drivers:
+                if d.running:
+                    d.stop()
+            r.device.stopped_by = r.device.stopped_by or f"monitor {w.spec.name} failed"
+        self.posted.append(("error", f"{self.code.source}:{line}:{col}: monitor "
+                                     f"{w.spec.name}: {why}"))
+
     def _fired(self, w: Watch) -> None:
         if w.spec.stop is not None:
             self.stop(w.spec.stop)
@@ -283,21 +321,33 @@ class ProgramRuntime:
                 owner = w.owner
                 if w.spec.conclusion is not None and owner is not None and owner.alive:
                     self.sched.sprout(self.code.labels[w.spec.conclusion], owner)
+            elif kind == "started":
+                r = item[1]
+                st = ", ".join(f"{n} {status_text(b)}" for n, b in r.device.status().items())
+                self._note("move", f"MOVE {r.group} started on SYNC {r.device.start_sync}: "
+                           f"{st}", at=r.started_at)
             elif kind == "ended":
                 r = item[1]
                 st = ", ".join(f"{n} {status_text(b)}" for n, b in r.device.status().items())
                 self._note("move", f"MOVE {r.group} ended: {st}"
                            + (f" ({r.device.stopped_by})" if r.device.stopped_by else ""))
-                bad = [n for n, b in r.device.status().items() if b & ERROR]
-                if bad:
-                    self.failures.append(f"MOVE {r.group}: {', '.join(bad)} ended in ERROR"
-                                         + (f" ({r.device.stopped_by})"
-                                            if r.device.stopped_by else ""))
-                self.failures.extend(f"{n}: {why}" for n, why in r.device.failures.items())
-            elif kind == "device":
+            elif kind == "device":  # terminated: its final status is what the run reports
+                self._account(item[1])
                 self.sched.terminate(item[1].record)
+            elif kind == "error":
+                raise ProgramError(item[1])
             elif kind == "resume":
                 self.sched.resume(item[1])
+
+    def _account(self, r: Running) -> None:
+        """A device's failures, from its final status (an EMCY may come after its joints
+        reported TERMINATED and before the brakes closed: that is still this move's ERROR)."""
+        status = r.device.final or r.device.status()
+        bad = [n for n, b in status.items() if b & ERROR]
+        if bad:
+            self.failures.append(f"MOVE {r.group}: {', '.join(bad)} ended in ERROR"
+                                 + (f" ({r.device.stopped_by})" if r.device.stopped_by else ""))
+        self.failures.extend(f"{n}: {why}" for n, why in r.device.failures.items())
 
     def run(self, timeout_s: float = 600.0) -> None:
         """Until the program has ended; a ProgramError names the place that failed."""
@@ -346,3 +396,17 @@ class ProgramRuntime:
         if self.posted or self.running or self.timers or self.monitors.active():
             return
         raise ProgramError(f"{self.code.source}: deadlock: {self._waiting()}")
+
+
+def _torque_joints(value: object) -> list[str]:
+    """The joints whose TORQUE an expression (or a nest of tuples of them) reads."""
+    out: list[str] = []
+    if isinstance(value, tuple):
+        if len(value) == 3 and value[0] == "call" and value[1] == "TORQUE":
+            out += [a[1] for a in value[2] if isinstance(a, tuple) and a[:1] == ("joint",)]
+        for v in value:
+            out += _torque_joints(v)
+    elif isinstance(value, list):
+        for v in value:
+            out += _torque_joints(v)
+    return out
