@@ -20,6 +20,7 @@ test (tests/test_fault_campaign.py), so the table cannot drift from the code.
 
 from __future__ import annotations
 
+import contextlib
 import random
 import shutil
 import tempfile
@@ -355,10 +356,8 @@ def _run(robot: EmbeddedRobot, fault: Fault, mode: str, seed: int) -> Outcome:
         if case.host_dead:
             wire.run_for(AFTER_S + SETTLE_S)
         else:
-            try:
+            with contextlib.suppress(MoveError):  # never finished: its status says so
                 rt.wait(device, AFTER_S + sum(v.duration_ms for v in go.vias) * 1e-3)
-            except MoveError:
-                pass  # a device that never finished: its status says so
             case.notes["cause"] = device.stopped_by  # before shutdown names itself
             unconfirmed = rt.shutdown()
             robot.clock.sleep(SETTLE_S)

@@ -162,7 +162,8 @@ def test_units_are_converted_to_si() -> None:
 
 
 def test_velocity_units() -> None:
-    code = compile_("SCALAR a = 20 deg/s, b = 0.5 rad/s, c = 3 mm/s, d = 0.1 m/s, e = 0.1 m/s / 2;\n"
+    code = compile_("SCALAR a = 20 deg/s, b = 0.5 rad/s, c = 3 mm/s, d = 0.1 m/s,\n"
+                    "  e = 0.1 m/s / 2;\n"
                     "MONITOR fast: ON ABS(VELOCITY(j1_waist)) > 20 deg/s DO STOP ARM;\n"
                     "MONITOR slow: ON VELOCITY(j3_boom) < 5 mm/s DO STOP ARM;")
     v = code.variables

@@ -243,7 +243,7 @@ def _run_text(tmp_path, text: str, robot=CONFIGS / "robot.yaml"):
 
 def test_stop_of_one_joint_stops_its_whole_device(tmp_path):
     # the seed's STOP acts on a device: half of a MOVE ARM cannot go on without the rest
-    pr, lines, _ = _run_text(tmp_path, "COBEGIN\n"
+    pr, _, _ = _run_text(tmp_path, "COBEGIN\n"
                              "  MOVE ARM TO (20 deg, 10 deg, 100 mm, 10 deg, 10 deg, 10 deg)"
                              " WITH DURATION = 1 s;\n"
                              "  BEGIN PAUSE 0.3 s; STOP j1_waist; END;\nCOEND;\n")
