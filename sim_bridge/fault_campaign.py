@@ -85,9 +85,11 @@ class Fault:
     rack: str = "stanford_arm.yaml"
     move: str = "arm"  # "arm": the six-joint move; "waist_into_post": j1 alone to 0.6 rad
     node: int | None = None  # the node the fault hits, if one: its joint's travel is reported
-    completes: bool = False  # the move is expected to reach its end despite the fault
     # the fault's time is when the plant first has a contact (a collision), not the injection
     from_contact: bool = False
+    # what the run must end with: a regex on "completed" (every joint TERMINATED) or else on
+    # the cause the host named; host_dies (no host left to name one) on the drives' EMCYs
+    expect: str = ""
 
 
 # ---- injections ----------------------------------------------------------------------------
@@ -211,25 +213,31 @@ def nothing(case: Case) -> None:
 
 
 FAULTS: tuple[Fault, ...] = (
-    Fault("none", "no fault (baseline)", nothing, completes=True),
+    Fault("none", "no fault (baseline)", nothing, expect="^completed$"),
     *(Fault(f"drop_host_{p}", f"{p}% of frames dropped at the host's receiver",
-            drop_at_host(p / 100), completes=True) for p in (1, 5, 10)),
+            drop_at_host(p / 100), expect="^completed$") for p in (1, 5, 10)),
+    # two SYNCs in a row lost at the drive are its SYNC monitor's 2 x 0x1006 (EMCY 0xFF10)
     *(Fault(f"drop_drive_{p}", f"{p}% of frames dropped at node 3's receiver",
-            drop_at_drive(3, p / 100), node=3, completes=True) for p in (1, 5, 10)),
+            drop_at_drive(3, p / 100), node=3,
+            expect="^completed$" if p == 1 else "^completed$|^EMCY 0xFF10 from j3_boom")
+      for p in (1, 5, 10)),
     Fault("heartbeat_lost", "node 4's heartbeat lost for good (its 0x704 frames dropped)",
-          drop_ids(0x704, 10**9), node=4),
-    Fault("sync_lost_3", "SYNC lost for 3 periods", drop_ids(0x080, 3)),
-    Fault("sync_lost", "SYNC lost for good", drop_ids(0x080, 10**9)),
+          drop_ids(0x704, 10**9), node=4, expect=r"^j4_wrist_roll lost"),
+    Fault("sync_lost_3", "SYNC lost for 3 periods", drop_ids(0x080, 3),
+          expect=r"^EMCY 0xFF10 from"),
+    Fault("sync_lost", "SYNC lost for good", drop_ids(0x080, 10**9),
+          expect=r"^EMCY 0xFF10 from"),
     Fault("power_loss", "node 2 (shoulder, carries the boom) loses power for 0.2 s",
-          power_loss(2, 0.2), node=2),
+          power_loss(2, 0.2), node=2, expect=r"^j2_shoulder lost"),
     Fault("host_dies", "the host process dies (silent: no SYNC, heartbeat or stop)",
-          host_dies),
-    Fault("stuck_fault", "node 5 faults and refuses fault reset", stuck_in_fault(5), node=5),
+          host_dies, expect="0xFF10"),
+    Fault("stuck_fault", "node 5 faults and refuses fault reset", stuck_in_fault(5), node=5,
+          expect=r"^EMCY 0x5530 from j5_wrist_pitch"),
     Fault("following_error", "the waist runs into a post (no monitor): following error",
           nothing, rack="stanford_arm_obstacle.yaml", move="waist_into_post", node=1,
-          from_contact=True),
+          from_contact=True, expect=r"^EMCY 0x8611 from j1_waist"),
     Fault("emcy_storm", "node 6's EMCY COB-ID at 2 kHz for 0.5 s", emcy_storm(6, 2000, 0.5),
-          node=6),
+          node=6, expect=r"^EMCY 0xFF00 from j6_tool_roll"),
 )
 
 
@@ -245,18 +253,28 @@ class Outcome:
     braked_periods: int | None  # fault -> every brake closed and staying closed
     travel: dict[str, float]  # joint -> |q(end) - q(fault)|, rad or m
     drift: dict[str, float]  # joint -> the most it moved while its brake was closed
-    brakes_closed: bool  # every brake closed at the end (the plant's brakes)
+    brakes_closed: bool  # every brake closed at the end (in the plant, not the drives' word)
     drive_states: dict[int, str]  # node -> its CiA 402 state at the end
     emcy: dict[int, list[str]]  # node -> the EMCY codes it sent after the fault, in order
     host_error: str | None  # an exception that escaped the host (a bug), else None
     unconfirmed: list[str]  # what the host's shutdown could not confirm stopped
     node: int | None
+    t_fault_s: float  # virtual time of the fault (bus time, as in the candump log)
     sim_s: float
     notes: dict
 
     @property
     def completed(self) -> bool:
         return all(s == "STARTED|TERMINATED" for s in self.status.values())
+
+    @property
+    def verdict_text(self) -> str:
+        """What ``Fault.expect`` is matched against."""
+        if self.completed:
+            return "completed"
+        if self.cause is None:  # no host to name it: what the drives said
+            return " ".join(sorted({c for codes in self.emcy.values() for c in codes}))
+        return self.cause
 
     def row(self) -> dict:
         faulted = None if self.node is None else list(self.travel.values())[self.node - 1]
@@ -334,7 +352,7 @@ def _run(robot: EmbeddedRobot, fault: Fault, mode: str, seed: int) -> Outcome:
 
     def sample() -> None:
         samples.append(_Sample(wire.now_ns, device.finished or device.stopped_by is not None,
-                               [n.drive.brake.is_closed for n in arm.nodes],
+                               [bool(b) for b in arm.plant.brakes],  # the plant's: the truth
                                arm.plant.qpos.copy(),
                                fault.from_contact and arm.plant.data.ncon > 0))
 
@@ -414,5 +432,5 @@ def _measure(robot: EmbeddedRobot, fault: Fault, mode: str, device, samples: lis
 
     return Outcome(fault.name, mode, status, cause, periods(detected), periods(braked),
                    travel, drift, all(samples[-1].brakes), states, emcy, host_error,
-                   unconfirmed, fault.node, round(robot.arm.wire.now_ns * 1e-9, 3),
+                   unconfirmed, fault.node, t_fault * 1e-9, round(robot.arm.wire.now_ns * 1e-9, 3),
                    dict(case.notes))
