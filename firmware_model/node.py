@@ -133,6 +133,14 @@ class ServoNode:
         self.powered = True
         self._reset(NMT_RESET_NODE)
 
+    def power_off(self) -> None:
+        """Power lost: logic and power stage go dark at once. The holding brake is spring-
+        applied (it needs current to stay open), so it closes now, whatever state the drive
+        was in; the next :meth:`power_on` boots the drive from its stored parameters."""
+        self.powered = False
+        self.port.set_torque(0.0)
+        self.port.set_brake(True)
+
     def _new_drive(self) -> Drive:
         d = Drive(self.port, self.servo_period_us, DriveParams(), self.profile)
         d.emcy_hook = self._on_fault
