@@ -176,12 +176,16 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     if not joints_raw:
         raise ConfigError(path, "joints", "must list at least one joint")
     joints = []
+    master_id = master.number("node_id", 1, 127, 127, integer=True)
     ids: set[int] = set()
     for i, j in enumerate(joints_raw):
         r = _Reader(path, j, f"joints[{i}]")
         node_id = r.number("node_id", 1, 127, integer=True)
         if node_id in ids:
             raise ConfigError(path, r.key("node_id"), f"node id {node_id} is used twice")
+        if node_id == master_id:  # one heartbeat COB-ID (0x700 + id) for two nodes
+            raise ConfigError(path, r.key("node_id"), f"node id {node_id} is the master's "
+                              "own (master.node_id)")
         ids.add(node_id)
         eds = path.parent / r.get("eds", str)
         if not eds.is_file():
@@ -215,7 +219,7 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         bitrate=bus.number("bitrate", 10_000, 1_000_000, 1_000_000, integer=True),
         sync_period_us=sync,
         sync_spin_us=bus.number("sync_spin_us", 0, 1_000_000, 300, integer=True),
-        master_node_id=master.number("node_id", 1, 127, 127, integer=True),
+        master_node_id=master_id,
         master_heartbeat_ms=master.number("heartbeat_ms", 0, 65535, 100, integer=True),
         node_heartbeat_ms=master.number("node_heartbeat_ms", 0, 65535, 100, integer=True),
         node_timeout_ms=master.number("node_timeout_ms", 0, 65535, 350, integer=True),

@@ -71,6 +71,7 @@ class JointLink:
     error_code: int = 0
     error_register: int = 0
     lost: bool = False
+    lost_why: str | None = None  # the reason, where it is not just silence (hal_hil.rogue)
     rebooted: bool = False
     failed: str | None = None  # why a re-configuration was refused
     commanded: bool = False  # the host sent it a controlword that may enable it

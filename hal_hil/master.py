@@ -42,6 +42,7 @@ from hal_hil.drives import (
     pdo_layout,
 )
 from hal_hil.joint_link import JointLink
+from hal_hil.rogue import DuplicateWatch, ForeignWatch
 
 logger = logging.getLogger(__name__)
 
@@ -88,6 +89,11 @@ class Master:
             for tap in self.taps:
                 tap(msg)
             if not msg.is_error_frame:
+                cid = msg.arbitration_id
+                if self.foreign.heard(cid) and not (cid == 0x080 and self._kernel_sync):
+                    logger.warning("a frame on the master's own COB-ID 0x%03X that this host "
+                                   "did not send: %03X#%s (foreign; counted in "
+                                   "Master.foreign)", cid, cid, bytes(msg.data).hex().upper())
                 listener.on_message_received(msg)
 
         self._unlisten = clock.listen(bus, received)
@@ -107,6 +113,11 @@ class Master:
             for pdo in layout.tpdos.values():
                 self.net.subscribe(pdo.cob_id, self._on_tpdo)
             self._note_fallbacks(link)
+        self.duplicates = DuplicateWatch(cfg.node_heartbeat_ms * 1e-3)
+        self.foreign = ForeignWatch(frozenset(
+            {0x000, 0x080, 0x700 + cfg.master_node_id}
+            | {0x600 + n for n in self.joints}
+            | {p.cob_id for link in self.joints.values() for p in link.layout.rpdos.values()}))
         self._tpdo: dict[int, tuple[JointLink, Pdo]] = {
             p.cob_id: (link, p)
             for link in self.joints.values() for p in link.layout.tpdos.values()}
@@ -157,6 +168,15 @@ class Master:
         news = link.nmt_state != data[0] or link.lost  # a steady heartbeat wakes no one
         link.nmt_state = data[0]
         link.last_heartbeat = self.clock.now()
+        why = self.duplicates.heartbeat(link.cfg.node_id, data[0], timestamp)
+        if why is not None:  # nothing it reports can be trusted: it is lost, for good
+            logger.error("%s", why)
+            link.lost_why = why
+            self._mark_lost(link)
+            self.clock.changed()
+            return
+        if link.lost_why is not None:
+            return
         if data[0] == 0x00:  # boot-up
             news = True
             self._booted.add(link.cfg.node_id)
@@ -217,6 +237,7 @@ class Master:
 
     def nmt(self, command: int, node_id: int = 0) -> None:
         self.send(0x000, bytes([command, node_id]))
+        self.duplicates.commanded(node_id)
 
     def controlword(self, node_id: int, cw: int, mode: int | None = None) -> None:
         """RPDO1: controlword (and mode of operation where mapped); event-driven."""

@@ -216,7 +216,7 @@ class MotionRuntime:
         self._fail(link, f"EMCY 0x{code:04X} from {link.cfg.name}")
 
     def _on_lost(self, link: JointLink) -> None:
-        self._fail(link, f"{link.cfg.name} lost")
+        self._fail(link, link.lost_why or f"{link.cfg.name} lost")
 
     # ---- the seed's instructions -----------------------------------------------------------------
     def prepare_move(self, go: GoTable, mask: int | None = None) -> Move:
