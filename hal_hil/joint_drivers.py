@@ -10,7 +10,10 @@ which CiA 402 leaves undefined in CSP).
 
 ``SegmentDriver`` (the seed's segment tables, manufacturer mode -1) downloads the tables by SDO,
 arms them by PDO for a common start SYNC and follows the drive's own report of progress and
-termination in TPDO3.
+termination in TPDO3. A drive keeps reporting the joint status and THEN tag of its last move
+until it starts the next one (docs/protocol.md says nothing else), so a report counts for the
+new move only once the drive has shown it runs it: RUNNING, or the cleared status of an armed
+table, reported for a SYNC at or after the start SYNC.
 """
 
 from __future__ import annotations
@@ -176,11 +179,31 @@ class CspDriver(_JointMove):
 
 
 class SegmentDriver(_JointMove):
+    """Follows the drive's TPDO3 (0x2310 joint status, 0x2312 THEN tag) for the move it armed.
+
+    What the drive reports before it starts the new table belongs to the previous move (a
+    finished STARTED|TERMINATED, its last THEN tag): it is ignored until the drive has shown
+    the new move in a report for a SYNC at or after the start SYNC k0 (the feedback the host
+    has at SYNC k was sampled at SYNC k - 1 at the latest, so only from SYNC k0 + 1 on):
+
+    * RUNNING set: the new table runs (no earlier move can still be running: the host
+      disables a joint between devices, which ends any move on a CiA 402 drive); or
+    * joint status 0: the table is armed and not yet started (START clears 0x2310, e.g. while
+      the brake still opens), so any status that follows is the new move's.
+
+    Only then are TERMINATED / ERROR / STOPPED accepted, and the THEN tag only once the report
+    also shows STARTED (an armed drive may still hold the last move's tag in 0x2312).
+    """
+
     mode = cia402.Mode.SEGMENT_TABLES
+
+    def __init__(self, master: Master, link: JointLink) -> None:
+        super().__init__(master, link)
+        self.seen: str | None = None  # what the drive has shown of this move: armed, started
 
     def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
         self.loc = loc
-        self.status, self.k0 = 0, None
+        self.status, self.k0, self.seen = 0, None, None
         m, link = self.master, self.link
         m.download_block(link, LOCATION_TABLE_INDEX, 0, encode_location(loc))
         if ine is not None:
@@ -196,26 +219,45 @@ class SegmentDriver(_JointMove):
 
     def start(self, k0: int) -> None:
         self.begin(k0)
+        self.seen = None
 
     def time_at(self, k: int) -> float | None:
         return None  # the drive follows its own tables
 
     def on_sync(self, k: int, torque: float | None) -> None:
         """Arm the table right after SYNC k0 - 1: the drive starts it at SYNC k0, together
-        with every other joint of the device."""
-        if self.k0 is not None and k + 1 == self.k0:
+        with every other joint of the device. Not for a joint the host has stopped or seen
+        end meanwhile: it is being disabled, and a START then is refused (EMCY 0x6320)."""
+        if self.k0 is not None and k + 1 == self.k0 and self.running:
             self.master.arm_segments(self.link.cfg.node_id)
 
+    @property
+    def then_tag(self) -> int:
+        """The last THEN tag of this move the drive reported, 0 before it started it."""
+        return self.link.then_tag if self.seen == "started" else 0
+
     def update(self, k: int) -> None:
+        if self.k0 is None:
+            return
         js = self.link.joint_status
+        if self.running:
+            if self.seen is None and k > self.k0:
+                if js & RUNNING:
+                    self.seen = "started"
+                elif js == 0:
+                    self.seen = "armed"
+            elif self.seen == "armed" and js & STARTED:
+                self.seen = "started"
         ended = js & (TERMINATED | ERROR | STOPPED)
-        if self.running and js & STARTED and ended:  # (settling ends the move)
+        if self.running and self.seen is not None and ended:  # (settling ends the move)
             self.end(ended)
 
     def progress(self) -> str:
         lk = self.link
+        shown = {None: "not yet shown the new table", "armed": "armed",
+                 "started": "started"}[self.seen]
         return (f"at {lk.position:.6f}, segment {lk.segment}, joint status "
-                f"0x{lk.joint_status:02X}")
+                f"0x{lk.joint_status:02X} (drive {shown})")
 
 
 DRIVERS: dict[str, type[CspDriver] | type[SegmentDriver]] = {

@@ -232,7 +232,8 @@ class ProgramRuntime:
             if k == r.device.start_sync:
                 r.started_at = self.clock.now()
                 self.posted.append(("started", r))
-            self._then_points(r, k)
+            if any(d.mode > 0 for d in r.device.drivers):  # a standard mode: the host times
+                self._then_points(r, k)                    # it (segment mode: on feedback)
             self._overdue(r)
             dev = r.device
             if not r.terminating and dev.finished:
@@ -250,9 +251,13 @@ class ProgramRuntime:
             self.posted.append(("resume", heapq.heappop(self.timers)[2]))
 
     def _check_monitors(self, k: int) -> None:
-        """As soon as every drive has reported for SYNC k (else at SYNC k + 1): a monitor
-        that fires stops its group before the next SYNC goes out."""
+        """As soon as every drive has reported for SYNC k (else at SYNC k + 1): the THEN tags
+        the drives report in segment mode are noted (within a frame or so of the report), and
+        a monitor that fires stops its group before the next SYNC goes out."""
         self._checked = k
+        for r in list(self.running):
+            if all(d.mode < 0 for d in r.device.drivers):  # the drives report THEN points
+                self._then_points(r, k)
         with self._lock:
             self.monitors.check(self.now(), self)
 
@@ -263,8 +268,8 @@ class ProgramRuntime:
         if csp:  # the host's own time of each via
             t = (k - r.device.start_sync) * self.period_s
             reached = [i for i, tv in enumerate(r.via_times) if t >= tv - 1e-9]
-        else:  # the THEN tag the drives report (tags are via numbers, 1-based)
-            tag = max(d.link.then_tag for d in r.device.drivers)
+        else:  # the THEN tag the drives report for this move (tags are via numbers, 1-based)
+            tag = max(d.then_tag for d in r.device.drivers)
             reached = list(range(min(tag, len(r.via_times))))
         for i in reached:
             if i not in r.fired:
