@@ -18,11 +18,11 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from firmware_model.segments import decode_inertia_table, decode_location_table
 from hal_hil.config import ConfigError, load_robot_config
 from hal_hil.decode import decode_lines
 from hal_hil.embedded import CONFIGS
 from hal_hil.language import CompileError, compile_program
-from firmware_model.segments import decode_inertia_table, decode_location_table
 from sim_bridge.config import ConfigError as RackConfigError
 from sim_bridge.config import load_rack_config
 from tests.conftest import NODE_ID, make_rig
@@ -142,9 +142,10 @@ def test_segment_tables_of_random_bytes_are_refused_and_keep_the_old_table(table
 
 # ---- programs ------------------------------------------------------------------------------------
 
-TOKENS = ("MOVE TO VIA WITH DURATION = ( ) , ; deg rad mm s 0.5 1 - j1_waist j3_boom ARM ON DO "
-          "STOP BEGIN END COBEGIN COEND IF THEN ELSE PRINT \" x SCALAR EVENT SIGNAL WAIT PAUSE "
-          "* / + < > == -- WHERE MONITOR ENABLE DISABLE THETA TORQUE deg/s \n").split(" ")
+TOKENS = (*"MOVE TO VIA WITH DURATION = ( ) , ; deg rad mm s 0.5 1 - j1_waist j3_boom".split(),
+          *"ARM ON DO STOP BEGIN END COBEGIN COEND IF THEN ELSE PRINT \" x SCALAR".split(),
+          *"EVENT SIGNAL WAIT PAUSE * / + < > == -- WHERE MONITOR ENABLE DISABLE".split(),
+          *"THETA TORQUE deg/s".split(), "\n")  # noqa: SIM905 (a list of tokens, as read)
 PROGRAM_TEXT = st.lists(st.sampled_from(TOKENS) | st.text(max_size=3), max_size=60).map(
     " ".join)
 
@@ -172,7 +173,7 @@ def test_mutated_example_programs_give_a_program_error_or_compile(program, seed,
     for _ in range(edits):
         i = rng.randrange(len(text))
         op = rng.choice(("delete", "insert", "replace", "duplicate"))
-        c = rng.choice(list(";(),=\"-*/ 0.5x\nDO END BEGIN") + [chr(rng.randrange(1, 0x300))])
+        c = rng.choice([*list(';(),="-*/ 0.5x\nDO END BEGIN'), chr(rng.randrange(1, 768))])
         if op == "delete":
             del text[i]
         elif op == "insert":
