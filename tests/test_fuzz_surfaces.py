@@ -142,10 +142,10 @@ def test_segment_tables_of_random_bytes_are_refused_and_keep_the_old_table(table
 
 # ---- programs ------------------------------------------------------------------------------------
 
-TOKENS = (*"MOVE TO VIA WITH DURATION = ( ) , ; deg rad mm s 0.5 1 - j1_waist j3_boom".split(),
-          *"ARM ON DO STOP BEGIN END COBEGIN COEND IF THEN ELSE PRINT \" x SCALAR".split(),
-          *"EVENT SIGNAL WAIT PAUSE * / + < > == -- WHERE MONITOR ENABLE DISABLE".split(),
-          *"THETA TORQUE deg/s".split(), "\n")  # noqa: SIM905 (a list of tokens, as read)
+_WORDS = """MOVE TO VIA WITH DURATION = ( ) , ; deg rad mm s 0.5 1 - j1_waist j3_boom ARM ON DO
+STOP BEGIN END COBEGIN COEND IF THEN ELSE PRINT " x SCALAR EVENT SIGNAL WAIT PAUSE * / + < > ==
+-- WHERE MONITOR ENABLE DISABLE THETA TORQUE deg/s"""
+TOKENS = (*_WORDS.split(), "\n")
 PROGRAM_TEXT = st.lists(st.sampled_from(TOKENS) | st.text(max_size=3), max_size=60).map(
     " ".join)
 
