@@ -35,6 +35,7 @@ import can
 from tqdm import tqdm
 
 from hal_hil.candump import CandumpWriter
+from hal_hil.cli_args import ArgumentParser
 from hal_hil.clock import HostTimeoutError, WallClock
 from hal_hil.config import ConfigError, load_robot_config
 from hal_hil.language import CompileError, compile_file
@@ -63,7 +64,7 @@ class Interrupted(BaseException):
 
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="hal-hil", description=__doc__.splitlines()[0],
+    ap = ArgumentParser(prog="hal-hil", description=__doc__.splitlines()[0],
                                  usage="hal-hil [run PROGRAM] [options]")
     ap.add_argument("command", nargs="?", choices=["run"],
                     help="run PROGRAM (without: the bundled example, configs/programs/"

@@ -15,7 +15,6 @@ It writes a run folder (docs/run-folder.md, "jobs"): ``runs/arm-demo-<timestamp>
 
 from __future__ import annotations
 
-import argparse
 import math
 import struct
 import sys
@@ -28,6 +27,7 @@ import numpy as np
 
 from firmware_model.cia402 import state_from_statusword
 from firmware_model.segments import LocationSegment
+from hal_hil.cli_args import ArgumentParser
 from hal_hil.run import job as run_job
 from sim_bridge.config import ConfigError
 from sim_bridge.embedded import DEFAULT_CONFIG, EmbeddedArm
@@ -147,7 +147,7 @@ def run(sync_ms: float, duration: float, candump: str | None,
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hal-arm-demo", description=__doc__.splitlines()[0])
+    ap = ArgumentParser(prog="hal-arm-demo", description=__doc__.splitlines()[0])
     ap.add_argument("--sync-ms", type=float, default=10.0, help="SYNC period (ms)")
     ap.add_argument("--duration", type=float, default=2.0, help="move duration (s)")
     ap.add_argument("--candump", metavar="FILE", help="also copy the run's candump log here")

@@ -26,6 +26,7 @@ from pathlib import Path
 import can
 
 from hal_hil.candump import CandumpWriter
+from hal_hil.cli_args import ArgumentParser
 from hal_hil.run import job as run_job
 from sim_bridge.config import ConfigError, load_rack_config
 from sim_bridge.inproc_bus import InProcessBus
@@ -36,7 +37,7 @@ log = logging.getLogger("hal-sim")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="hal-sim", description=__doc__.splitlines()[0])
+    ap = ArgumentParser(prog="hal-sim", description=__doc__.splitlines()[0])
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="rack YAML")
     ap.add_argument("--interface", default="socketcan", help="python-can interface")
     ap.add_argument("--channel", default="vcan0", help="python-can channel")

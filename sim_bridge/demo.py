@@ -15,7 +15,6 @@ It writes a run folder (docs/run-folder.md, "jobs"): ``runs/drive-demo-<timestam
 
 from __future__ import annotations
 
-import argparse
 import math
 import struct
 import sys
@@ -32,6 +31,7 @@ from firmware_model.segments import (
     encode_inertia_table,
     encode_location_table,
 )
+from hal_hil.cli_args import ArgumentParser
 from hal_hil.run import job as run_job
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
@@ -112,7 +112,7 @@ def run(gravity: float, candump: str | None, out: Path | None = None,
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hal-drive-demo", description=__doc__.splitlines()[0])
+    ap = ArgumentParser(prog="hal-drive-demo", description=__doc__.splitlines()[0])
     ap.add_argument("--gravity", type=float, default=6.0, help="m g l of the joint, N m")
     ap.add_argument("--candump", metavar="FILE", help="also copy the run's candump log here")
     ap.add_argument("--out", type=Path, help="run folder (default runs/drive-demo-<timestamp>)")

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
+from hal_hil.cli_args import ArgumentParser
 from hal_hil.decode import KINDS, Decoder, EdsError, Event, decode_file, eds_map
 
 EXIT_OK, EXIT_BAD_LINES, EXIT_UNREADABLE = 0, 1, 2
@@ -44,7 +45,7 @@ def _kinds(text: str) -> list[str]:
 
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="hal-hil decode", description=__doc__.splitlines()[0].replace("``", ""),
         epilog="EDS per node: --eds NODE=FILE, else the --rack or --config joint's, else "
                "--eds FILE, else configs/servo_drive.eds. Node filter: an NMT command to all "
