@@ -142,7 +142,10 @@ class PdoEngine:
         index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
         if not is_tx and index in DUMMY_SIZES and sub == 0:
             if bits != DUMMY_SIZES[index]:
-                raise SdoAbortedError(ABORT_PARAM_INCOMPATIBLE)
+                # A dummy entry names a data type (CiA 301: 0x0002-0x0007), whose size is
+                # fixed: one of another size cannot be mapped. (Not 0x06070010, which is about
+                # the SDO's own data: the entry itself is a well-formed UNSIGNED32.)
+                raise SdoAbortedError(ABORT_NOT_MAPPABLE)
             return bits
         try:
             obj = self.store.find_public(index, sub)

@@ -189,6 +189,61 @@ def test_statusword_of_every_state_decodes_back():
         assert state_from_statusword(sm.statusword_state_bits) == state
 
 
+# ---- the controlword table as data (the property test's oracle; not decode_command) ---------
+# CiA 402 / IEC 61800-7-201 device control commands by controlword bits 7, 3, 2, 1, 0
+# ("x": either). Disable operation is the Switch on pattern (in Operation enabled), Switch on +
+# enable operation the Enable operation one (in Ready to switch on). Fault reset is the 0 -> 1
+# edge of bit 7, whatever the other bits; every other command needs bit 7 = 0.
+CW_BITS = (7, 3, 2, 1, 0)
+CW_COMMANDS = {
+    "shutdown": "0x110",
+    "switch on": "00111",
+    "enable operation": "01111",
+    "disable voltage": "0xx0x",
+    "quick stop": "0x01x",
+}
+
+
+def oracle_command(cw: int, previous: int) -> str | None:
+    if cw & 0x80:
+        return "fault reset" if not previous & 0x80 else None
+    hits = [name for name, pattern in CW_COMMANDS.items()
+            if all(c == "x" or int(c) == cw >> bit & 1 for c, bit in zip(pattern, CW_BITS,
+                                                                          strict=True))]
+    assert len(hits) == 1, (hex(cw), hits)  # with bit 7 clear the table is a partition
+    return hits[0]
+
+
+# Transitions a command takes at once (CiA 402 transition table; 3+4 chained as documented).
+IMMEDIATE = {
+    (S.SWITCH_ON_DISABLED, "shutdown"): [2],
+    (S.READY_TO_SWITCH_ON, "switch on"): [3],
+    (S.READY_TO_SWITCH_ON, "enable operation"): [3, 4],
+    (S.READY_TO_SWITCH_ON, "disable voltage"): [7],
+    (S.READY_TO_SWITCH_ON, "quick stop"): [7],
+    (S.SWITCHED_ON, "enable operation"): [4],
+    (S.SWITCHED_ON, "shutdown"): [6],
+    (S.SWITCHED_ON, "disable voltage"): [10],
+    (S.SWITCHED_ON, "quick stop"): [10],
+    (S.OPERATION_ENABLED, "quick stop"): [11],
+    (S.QUICK_STOP_ACTIVE, "enable operation"): [16],  # 0x605A 5..8 only
+    (S.FAULT, "fault reset"): [15],
+}
+# Transitions out of Operation enabled that wait for standstill and a closed brake.
+PENDING_FROM_OE = {"switch on": 5, "shutdown": 8, "disable voltage": 9}
+NAMED = {"shutdown": Command.SHUTDOWN, "switch on": Command.SWITCH_ON,
+         "enable operation": Command.ENABLE_OPERATION,
+         "disable voltage": Command.DISABLE_VOLTAGE, "quick stop": Command.QUICK_STOP,
+         "fault reset": Command.FAULT_RESET, None: Command.NONE}
+
+
+def test_decode_command_is_the_cia402_table_for_every_controlword():
+    for previous in (0x00, 0x80):
+        for cw in range(0x10000):
+            assert decode_command(cw, previous) is NAMED[oracle_command(cw, previous)], \
+                (hex(cw), hex(previous))
+
+
 # ---- property tests ------------------------------------------------------------------------
 TYPICAL = [0x00, 0x02, 0x06, 0x07, 0x0F, 0x80, 0x8F, 0x10F, 0x1F, 0x0B]
 events = st.lists(st.one_of(
@@ -201,6 +256,18 @@ events = st.lists(st.one_of(
 
 
 STARTS = [S.NOT_READY_TO_SWITCH_ON, *PATH, S.FAULT, S.FAULT_REACTION_ACTIVE]
+
+
+def expected_on_command(state: State, cmd: str | None, pending: tuple[int, bool] | None,
+                        qs: int) -> list[int]:
+    """The transitions a controlword takes at once, from the tables above (``pending``: the
+    pending transition's number and whether its brake phase has begun, or None)."""
+    if state == S.OPERATION_ENABLED and pending is not None and (pending[1] or pending[0] == 9):
+        return []  # the brake is closing, or disable voltage is under way: only a fault acts
+    if state == S.QUICK_STOP_ACTIVE and cmd == "enable operation" \
+            and not (qs >= 5 and pending is None):
+        return []
+    return IMMEDIATE.get((state, cmd), [])
 
 
 @settings(max_examples=500, deadline=None)
@@ -216,10 +283,11 @@ def test_machine_only_takes_transitions_of_the_table(start, evs, qs, sd, do, fr)
     disable_voltage_in_qsa = False
     for kind, arg in evs:
         before = state
+        pending = None if sm.pending is None else (sm.pending.number, sm.pending.braking)
         if kind == "cw":
-            cmd = decode_command(arg, last_cw)
+            cmd = oracle_command(arg, last_cw)
             last_cw = arg
-            if cmd is Command.DISABLE_VOLTAGE and sm.state == S.QUICK_STOP_ACTIVE:
+            if cmd == "disable voltage" and sm.state == S.QUICK_STOP_ACTIVE:
                 disable_voltage_in_qsa = True
             sm.controlword(arg)
         elif kind == "fault":
@@ -230,12 +298,26 @@ def test_machine_only_takes_transitions_of_the_table(start, evs, qs, sd, do, fr)
             sm.update(*arg)
         new = sm.transitions[seen:]
         seen = len(sm.transitions)
+        if kind == "cw":
+            assert new == expected_on_command(before, cmd, pending, qs), \
+                f"{cmd} (0x{arg:04X}) in {before.name} took {new}"
+            blocked = pending is not None and (pending[1] or pending[0] == 9)
+            if before == S.OPERATION_ENABLED:
+                if blocked:  # the transition under way is untouched
+                    assert (sm.pending.number, sm.pending.braking) == pending
+                elif cmd in PENDING_FROM_OE:
+                    assert sm.pending.number == PENDING_FROM_OE[cmd]
+                elif cmd == "enable operation":
+                    assert sm.pending is None  # cancels a pending 5 or 8
+            if before == S.QUICK_STOP_ACTIVE and cmd == "disable voltage" \
+                    and (pending is None or not pending[1]):
+                assert sm.pending.number == 12
         for n in new:
             frm, to = TRANSITIONS[n]
             assert n == 13 or frm == state, f"transition {n} taken from {state.name}"
             state = to
             if n == 15:
-                assert before == S.FAULT and cmd is Command.FAULT_RESET
+                assert before == S.FAULT and cmd == "fault reset"
             if n == 16:
                 assert qs >= 5
             if n == 12 and kind == "update":

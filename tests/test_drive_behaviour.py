@@ -115,15 +115,21 @@ def test_quick_stop_while_moving(code, final):
     _pp_move(rig, 2.0)
     rig.run(0.6)
     v0 = rig.joint.qd
-    assert v0 > 0.5
+    assert v0 == pytest.approx(1.0, abs=0.01)  # cruising at 0x6081 = 1 rad/s
+    demand = rig.master.sdo[0x6062].raw / CPU  # where the stop ramp starts (the set point)
     rig.cw(0x02)
     assert rig.drive.sm.state == State.QUICK_STOP_ACTIVE
     assert rig.master.sdo[0x6041].raw & 0x0020 == 0  # bit 5 low: quick stop active
     rig.run(1.5)
     assert abs(rig.joint.qd) < 1e-3
     assert rig.drive.sm.state == final
-    stop_distance = v0 * v0 / (2 * (8.0 if code in (2, 6) else 2.0))
-    assert rig.joint.q < 0.6 + stop_distance + 0.4
+    # The ramp starts from the demand (1 rad/s at the set point) and decelerates at 0x6085
+    # (codes 2, 6: 8 rad/s^2) or 0x6084 (code 1: 2 rad/s^2), so the demand comes to rest
+    # v^2/2a further on, to within one tick of travel (1 mrad at 1 rad/s); the servo holds it
+    # there, or the brake closes on it while the servo holds (the joint still settling by
+    # about 1 mrad). 3 mrad covers both; a ramp of the wrong kind misses by 0.19 rad.
+    stop_distance = 1.0 / (2 * (8.0 if code in (2, 6) else 2.0))
+    assert rig.joint.q == pytest.approx(demand + stop_distance, abs=0.003)
     if final == State.QUICK_STOP_ACTIVE:
         assert rig.drive.brake.is_open  # codes 5..8: stay and hold
         rig.cw(0x0F)

@@ -24,12 +24,13 @@ def test_velocity_from_quantised_positions_without_differentiating_the_noise():
 
 
 def test_resting_point_after_the_joint_stops():
+    # exact samples: the filter settles on the joint and says it is at rest (that THETA is the
+    # filter's, not the sample, and beats the samples is tests/test_mutants_estimation.py)
     est = JointEstimator("j2", 0.01, 1e5)
     for k in range(100):
         est.update(min(k, 50) * 0.01)
     assert est.at_rest()
     assert est.mark_resting_point() == pytest.approx(0.5, abs=1e-4)
-    assert est.jcb.resting_point == est.jcb.theta
 
 
 def test_bad_parameters_are_refused():

@@ -97,16 +97,20 @@ def test_lost_master_heartbeat_faults_the_drive_per_0x6007(rig):
     assert rig.drive.sm.state == State.FAULT
 
 
-@pytest.mark.parametrize(("option", "state"), [(0, State.OPERATION_ENABLED),
-                                               (2, State.SWITCH_ON_DISABLED),
-                                               (3, State.SWITCH_ON_DISABLED)])
-def test_heartbeat_loss_options(option, state):
+@pytest.mark.parametrize(("option", "path", "state"), [
+    (0, [], State.OPERATION_ENABLED),  # EMCY only
+    (2, [9], State.SWITCH_ON_DISABLED),  # disable voltage: straight to Switch on disabled
+    (3, [11, 12], State.SWITCH_ON_DISABLED),  # quick stop: through Quick stop active (0x605A 2)
+])
+def test_heartbeat_loss_options(option, path, state):
     rig = make_rig()
     rig.master.sdo[0x6007].raw = option
     rig.master.sdo[0x1016][1].raw = (0x7F << 16) | 50
     rig.enable()
+    before = len(rig.drive.sm.transitions)
     rig.link.deliver(0x77F, b"\x05")
     rig.run(0.5)
+    assert rig.drive.sm.transitions[before:] == path
     assert rig.drive.sm.state == state
 
 

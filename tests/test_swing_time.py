@@ -2,6 +2,7 @@
 between the tracks."""
 
 import math
+from fractions import Fraction
 
 import pytest
 from hypothesis import assume, given
@@ -21,18 +22,45 @@ def tracks(draw):
 
 
 def test_formula_matches_the_seed_by_hand():
-    tr = WarningTracks(l1=-3.0, w1=-2.0, w2=2.0, l2=3.0)
-    # S > W2: L2 - (L2-W2)^2 / ((L2-W2) + (S-W2)) = 3 - 1/(1+2) at S = 4
-    assert tr.clamp(4.0) == pytest.approx(3.0 - 1.0 / 3.0)
-    # S < W1: L1 - (L1-W1)^2 / ((L1-W1) + (S-W1)) = -3 - 1/(-1-2) at S = -4
-    assert tr.clamp(-4.0) == pytest.approx(-3.0 + 1.0 / 3.0)
+    # track widths D = L - W of 0.5 and -0.4, not 1: D and D^2 differ, so the square shows
+    tr = WarningTracks(l1=-3.0, w1=-2.6, w2=2.5, l2=3.0)
+    # S > W2: L2 - (L2-W2)^2 / ((L2-W2) + (S-W2)) = 3 - 0.25/(0.5+1.5) at S = 4
+    assert tr.clamp(4.0) == pytest.approx(2.875, abs=1e-15)  # with D unsquared: 2.75
+    # S < W1: L1 - (L1-W1)^2 / ((L1-W1) + (S-W1)) = -3 - 0.16/(-0.4-1.4) at S = -4
+    assert tr.clamp(-4.0) == pytest.approx(-3.0 + 0.16 / 1.8, abs=1e-15)  # unsquared: -3.22
+    # at the middle of a track's worth past W2 the set point has gone half of D: W2 + D/2
+    assert tr.clamp(2.5 + 0.5) == pytest.approx(2.75, abs=1e-15)
     assert tr.clamp(1.5) == 1.5
 
 
+def seed_exact(tr: WarningTracks, s: float) -> Fraction:
+    """The seed's formula in exact rational arithmetic (what the floats approximate)."""
+    l1, w1, w2, l2, x = (Fraction(v) for v in (tr.l1, tr.w1, tr.w2, tr.l2, s))
+    if x > w2:
+        return l2 - (l2 - w2) ** 2 / ((l2 - w2) + (x - w2))
+    if x < w1:
+        return l1 - (l1 - w1) ** 2 / ((l1 - w1) + (x - w1))
+    return x
+
+
 @given(tracks(), anything)
-def test_never_reaches_a_limit(tr, s):
+def test_never_reaches_a_limit_and_is_the_seeds_formula(tr, s):
     out = tr.clamp(s)
     assert tr.l1 < out < tr.l2
+    # "inside" alone holds for any map that is clamped one ulp inside its limits; the value
+    # must also be the seed's, to a few ulps of the largest of L1, W1, W2, L2 (the last-ulp
+    # hold inside a limit included), so a wrong formula fails here
+    if math.isfinite(s):
+        scale = max(abs(tr.l1), abs(tr.w1), abs(tr.w2), abs(tr.l2))
+        assert abs(Fraction(out) - seed_exact(tr, s)) <= 8 * Fraction(math.ulp(scale))
+
+
+@pytest.mark.parametrize("s", [1e300, math.inf, -1e300, -math.inf])
+def test_huge_set_points_stay_one_ulp_inside(s):
+    tr = WarningTracks(-3.0, -2.6, 2.5, 3.0)
+    out = tr.clamp(s)
+    limit = tr.l2 if s > 0 else tr.l1
+    assert out == math.nextafter(limit, -s)  # the float next to the limit, on the inside
 
 
 @given(tracks(), st.data())
