@@ -8,8 +8,12 @@ naming the TERMINATE's place); wait-type monitors (WAIT_ENABLE once, started by 
 already enabled, disabled at the wake); RUN_ENABLE, DISABLE and the kill bit at the next check;
 the level-triggered firing rule; a conclusion that keeps the mover asleep after the device has
 ended; the last joint's device waking the mover; no preemption; event waits. Then a property
-test: random programs through the real Scheduler + Interpreter against a reference model written
-here straight from the seed (records, a linked-list queue with a HEAD sentinel, its own loop).
+test: random programs through the real Scheduler + Interpreter + Monitors against a reference
+model written here straight from the seed (records, a linked-list queue with a HEAD sentinel,
+the monitors' two entries, its own loop): moves, guarded moves, WAIT_ENABLE / RUN_ENABLE /
+DISABLE, and monitors whose conditions come true at drawn turns, so they fire while their
+process waits (or runs), stop devices and sprout conclusions. Where hal-hil reads the seed
+otherwise than its text, the reference has a switch, and a test pins the difference.
 """
 
 from __future__ import annotations
@@ -597,16 +601,20 @@ VARS = ("x", "y")
 N_EVENTS = 2
 N_MONITORS = 3
 TURNS = 5000  # far more than any generated program needs
+FIRE_TURNS = 40  # a monitor's condition can be true (at drawn turns) only before this turn
+EVERY = (None, None, 2.0)  # monitor 2 checks itself every other turn, the others every turn
+STOPS = ("g", None, None)  # monitor 0's immediate action: STOP g (its devices end next turn)
 
 KINDS = ("end", "assign", "print", "signal", "wait_event", "wait", "move", "pause", "stop",
-         "wait_enable", "monitor", "sprout", "if")
+         "wait_enable", "monitor", "sprout", "if", "guarded")
 MAX_DEPTH = 3
 
 
 def decode(codes: list[int]) -> list:
     """A program tree from a list of integers (a stream hypothesis draws and shrinks fast):
-    each integer is a statement kind (code % 13) and its argument (code // 13); "end" closes
-    the innermost block; "sprout" and "if" open blocks (as "wait" beyond MAX_DEPTH)."""
+    each integer is a statement kind (code % 14) and its argument (code // 14); "end" closes
+    the innermost block; "sprout" and "if" open blocks (as "wait" beyond MAX_DEPTH); "guarded"
+    is a move with an ON clause as the seed codes it: WAIT_ENABLE, the move, WAIT."""
     stream = iter(codes)
 
     def block(depth: int) -> list:
@@ -628,6 +636,8 @@ def decode(codes: list[int]) -> list:
                 out.append(("pause", 1 + arg % 4))  # turns
             elif kind == "wait_enable":
                 out.append(("wait_enable", arg % N_MONITORS))
+            elif kind == "guarded":
+                out += [("wait_enable", arg % N_MONITORS), ("move", 1 + arg // 3 % 5), ("wait",)]
             elif kind == "monitor":
                 out.append((("run_enable", "disable")[arg % 2], arg // 2 % N_MONITORS))
             elif kind in ("sprout", "if") and depth < MAX_DEPTH:
@@ -643,31 +653,55 @@ def decode(codes: list[int]) -> list:
     return block(0)
 
 
-PROGRAMS = st.lists(st.integers(0, len(KINDS) * 60 - 1), min_size=16,
-                    max_size=80).map(decode)
+def pulses(masks: list[int]) -> frozenset:
+    """(turn, k) at which monitor k's condition is true: at turn t, when both of bits 2k and
+    2k + 1 of masks[t] are set (one turn in four, at random)."""
+    return frozenset((t, k) for t, m in enumerate(masks) for k in range(N_MONITORS)
+                     if m >> 2 * k & 3 == 3)
 
 
-def compile_program(prog: list) -> Code:
-    """Every body (the root's and each sprouted branch's) ends with WAIT; TERMINATE."""
+STREAM = st.integers(0, len(KINDS) * 60 - 1)
+# (root's statements, each monitor's conclusion (None: it has none), the turns at which each
+# monitor's condition is true, whether each body ends by disabling the monitors it RUN_ENABLEd
+# as the compiler does at the end of a block)
+PROGRAMS = st.tuples(
+    st.lists(STREAM, min_size=16, max_size=80).map(decode),
+    st.tuples(*[st.none() | st.lists(STREAM, max_size=24).map(decode)] * N_MONITORS),
+    st.lists(st.integers(0, 4 ** N_MONITORS - 1), min_size=FIRE_TURNS,
+             max_size=FIRE_TURNS).map(pulses),
+    st.booleans())
+
+
+def compile_program(prog: list, conclusions: tuple = (None,) * N_MONITORS,
+                    block_disables: bool = False) -> Code:
+    """Every body (the root's, each sprouted branch's, each conclusion's) ends with WAIT;
+    TERMINATE (with ``block_disables``, a DISABLE of each monitor it RUN_ENABLEs first).
+    Monitor k's condition is THETA(jk) > 0: true at the turns the test draws."""
     b = Builder("random.al")
     for v in VARS:
         b.variable(v, 0.0)
     for e in range(N_EVENTS):
         b.event(f"e{e}")
-    for k in range(N_MONITORS):
-        b.monitor(MonitorSpec(f"m{k}", num(0)))
     pending: list[tuple[str, list]] = []
+    for k in range(N_MONITORS):
+        label = None
+        if conclusions[k] is not None:
+            label = b.fresh("conclusion")
+            pending.append((label, conclusions[k]))
+        b.monitor(MonitorSpec(f"m{k}", ("bin", ">", ("call", "THETA", (("joint", f"j{k}"),)),
+                                        num(0)),
+                              every_s=EVERY[k], stop=STOPS[k], conclusion=label))
     line = [0]
 
     def emit(op: str, *args) -> None:
         line[0] += 1
         b.emit(op, *args, pos=(line[0], 1))
 
-    def body(stmts: list) -> None:
+    def body(stmts: list, enabled: set[int]) -> None:
         for s in stmts:
-            stmt(s)
+            stmt(s, enabled)
 
-    def stmt(s: tuple) -> None:
+    def stmt(s: tuple, enabled: set[int]) -> None:
         kind = s[0]
         if kind == "assign":
             emit("ASSIGN", s[1], ("bin", "+", var(s[1]), num(s[2])))
@@ -688,6 +722,8 @@ def compile_program(prog: list) -> Code:
         elif kind == "stop":
             emit("STOP", "g")
         elif kind in ("wait_enable", "run_enable", "disable"):
+            if kind == "run_enable":
+                enabled.add(s[1])
             emit(kind.upper(), s[1])
         elif kind == "sprout":
             label = b.fresh("branch")
@@ -696,37 +732,47 @@ def compile_program(prog: list) -> Code:
         elif kind == "if":
             other, end = b.fresh("else"), b.fresh("end")
             emit("JUMP_IF_NOT", ("bin", ">", var(s[1]), num(s[2])), other)
-            body(s[3])
+            body(s[3], enabled)
             emit("JUMP", end)
             b.label(other)
-            body(s[4])
+            body(s[4], enabled)
             b.label(end)
         else:  # pragma: no cover
             raise AssertionError(kind)
 
-    body(prog)
-    emit("WAIT")
-    emit("TERMINATE")
+    def process(stmts: list) -> None:
+        enabled: set[int] = set()
+        body(stmts, enabled)
+        for k in sorted(enabled) if block_disables else ():
+            emit("DISABLE", k)
+        emit("WAIT")
+        emit("TERMINATE")
+
+    process(prog)
     while pending:
         label, stmts = pending.pop(0)
         b.label(label)
-        body(stmts)
-        emit("WAIT")
-        emit("TERMINATE")
+        process(stmts)
     return b.build()
 
 
 # The environment both models share (the rules, written twice): at each turn, first the servo
-# level (every device and PAUSE timer counts down one turn, in start order; at zero the device is
-# terminated / the paused process resumed), then one process is taken from the run queue and run
-# until it waits or terminates. With nothing to run and nothing counting down, the outside world
-# signals the lowest-numbered event someone waits on (so every generated program finishes).
+# level: every device and PAUSE timer counts down one turn, in start order (at zero the device is
+# terminated: its last joint finished / the paused process is resumed), then every monitor that
+# is due is checked, in monitor order (its condition is true at the drawn turns; one that fires
+# does its immediate action and instantiates its conclusion at once, as the seed's on-level
+# does). Then one process is taken from the run queue and run until it waits or terminates.
+# With nothing to run and nothing counting down, turns go on while a monitor is going (until
+# FIRE_TURNS), then the outside world signals the lowest-numbered event someone waits on (so
+# every generated program finishes). A TERMINATE with live dependents stops the program.
 
 
 class PropMachine(FakeMachine):
-    def __init__(self, sched: Scheduler, code: Code) -> None:
+    def __init__(self, sched: Scheduler, code: Code, pulses: frozenset) -> None:
         super().__init__(sched)
         self.code = code
+        self.pulses = pulses  # (turn, monitor) at which the monitor's condition is true
+        self.turn = 0
         self.clocks: list[list] = []  # [record, turns left]
         self.timers: list[list] = []  # [process, turns left]
 
@@ -741,22 +787,38 @@ class PropMachine(FakeMachine):
         for c in self.clocks:
             c[1] = min(c[1], 1)
 
+    def joint(self, quantity: str, name: str) -> float:
+        return float((self.turn, int(name[1:])) in self.pulses)
 
-def run_real(code: Code) -> dict:
+    def fired(self, w: Watch) -> None:
+        """What ProgramRuntime does for a monitor that fires (``_fired``, then ``_drain``'s
+        "fired"), at once: the immediate action, then the conclusion sprouted as a dependent of
+        the watch's owner, unless the owner has terminated."""
+        self.sched.trace.append(("fire", w.onid.opc))
+        if w.spec.stop is not None:
+            self.stop(w.spec.stop)
+        if w.spec.conclusion is not None and w.owner is not None and w.owner.alive:
+            self.sched.sprout(self.code.labels[w.spec.conclusion], w.owner)
+
+
+def run_real(code: Code, pulses: frozenset = frozenset()) -> dict:
+    """The real Scheduler, Interpreter and Monitors in the shared environment."""
     sched = Scheduler()
     trace = sched.trace
+    machine = PropMachine(sched, code, pulses)
+    monitors = Monitors(code.monitors, 1.0, machine.fired)  # a turn is one period
 
-    def start(onid: Onid) -> None:  # the monitor's first entry: enable bit on
-        onid.status |= ENABLE
+    def start(onid: Onid) -> None:  # the monitor's first entry
         trace.append(("start", onid.opc))
+        monitors.start(onid)
 
     sched.on_start = start
-    onids = [Onid(i) for i in range(len(code.monitors))]
-    machine = PropMachine(sched, code)
-    interp = Interpreter(code, sched, machine, onids)
+    machine.monitors = monitors  # monitor_owner: conclusions are the enabler's dependents
+    interp = Interpreter(code, sched, machine, monitors.onids)
     machine.interp = interp
     root = sched.root(code.entry)
-    for _ in range(TURNS):
+    for turn in range(TURNS):
+        machine.turn = turn
         for c in list(machine.clocks):
             c[1] -= 1
             if c[1] <= 0:
@@ -767,11 +829,16 @@ def run_real(code: Code) -> dict:
             if t[1] <= 0:
                 machine.timers.remove(t)
                 sched.resume(t[0])
+        monitors.check(float(turn), machine)
         p = sched.dequeue()
         if p is not None:
-            interp.run(p)
+            try:
+                interp.run(p)
+            except ProgramError:  # TERMINATE with live dependents: the program stops
+                trace.append(("error", p.pid))
+                break
             continue
-        if machine.clocks or machine.timers:
+        if machine.clocks or machine.timers or (monitors.active() and turn < FIRE_TURNS):
             continue
         waiting = [e for e in range(len(code.events)) if sched.waiters.get(e)]
         if not waiting:
@@ -779,23 +846,45 @@ def run_real(code: Code) -> dict:
         sched.signal(waiting[0])
     else:
         raise AssertionError("the real scheduler did not finish")
+    onids = monitors.onids
     return {"trace": list(trace), "printed": machine.printed, "variables": interp.variables,
             "status": [o.status for o in onids], "listed": [o.listed for o in onids],
+            "going": sorted(monitors.scheduled), "checks": monitors.checks,
             "counts": [sched.counts.get(e, 0) for e in range(len(code.events))],
             "finished": not root.alive and not sched.live}
+
+
+# Where hal-hil reads the seed otherwise than its text says (each is a switch of the reference;
+# an empty set is the seed's text; test_hal_hil_departs_from_the_seed_text_... pins each):
+OWN_WAITONS_UNCHAINED = "TERMINATE unchains the dying process's own wait-ons"
+FIRE_CLEARS_ENABLE = "a monitor that fires clears its enable bit"
+OWNER_IS_LAST_ENABLER = "a conclusion's mother is the last process to list or RUN_ENABLE it"
+# the first two are hal-hil's documented readings (scheduler.py, monitors.py, docs/runtime.md);
+# the third is a known divergence from the seed's conclusion rule (see the strict xfail test
+# test_a_wait_on_started_by_its_movers_wait_keeps_the_mover_suspended): drop it from this set
+# when hal-hil is fixed
+HAL_HIL = frozenset({OWN_WAITONS_UNCHAINED, FIRE_CLEARS_ENABLE, OWNER_IS_LAST_ENABLER})
+
+
+class ActiveDependentsError(Exception):
+    """The seed's TERMINATE error, "ACTIVE PROCESS DEPENDS ON BLOCK BEING EXITED"."""
 
 
 class Reference:
     """The seed's scheduler, transcribed: RCLASS PROCESSID, ONID and QUEUE as records, ENQUEUE and
     DEQUEUE on a singly linked list with a HEAD sentinel, SPROUT, TERMINATE, WAIT, WAIT_ENABLE,
-    RUN_ENABLE, DISABLE, the level-one handler, and a small interpreter of its own.
+    RUN_ENABLE, DISABLE, the level-one handler, the software monitor's two entries
+    ("IMPLEMENTATION OF ON-MONITORS"), and a small interpreter of its own.
 
-    Readings (the seed is silent or slips): INITIALIZE also sets TAIL = HEAD (DEQUEUE's empty
-    test needs it); WAIT_ENABLE's ``ONID:NEXT(MON) = NULL`` means "on no list", so wait-on chains
-    end in an END record instead of NULL; WAIT_ENABLE puts MON (not ONID) at the head; TERMINATE of
-    the first process (no MOTHER) ends the program. Event waits (WAITTYPE 2, the seed gives no
-    procedure) keep a QUEUE of waiters per event and a count of signals nobody took; PAUSE is an
-    event wait ended by a timer."""
+    Readings where the seed is silent or slips (the seed's words quoted at each place):
+    INITIALIZE also sets TAIL = HEAD (DEQUEUE's empty test needs it); WAIT_ENABLE's
+    ``ONID:NEXT(MON) = NULL`` means "on no list", so wait-on chains end in an END record instead
+    of NULL (else the only element of a chain could be chained again, onto itself); WAIT_ENABLE
+    puts MON (not ONID) at the head; the first process (no MOTHER) ends the program; a TERMINATE
+    with dependents stops the program (the seed: ``ERROR(...); WAIT;``); a conclusion whose mother
+    has terminated is not instantiated. Event waits (WAITTYPE 2, the seed gives no procedure)
+    keep a QUEUE of waiters per event and a count of signals nobody took; PAUSE is an event wait
+    ended by a timer. ``readings``: hal-hil's departures from the seed's text to apply (above)."""
 
     class Process:  # RCLASS PROCESSID
         def __init__(self, pid: int, pc: int) -> None:
@@ -804,9 +893,11 @@ class Reference:
             self.WAITONS = Reference.END
             self.dead = False
 
-    class Onid:  # RCLASS ONID
+    class Onid:  # RCLASS ONID, and whom the monitor was last started for (not in the seed)
         def __init__(self, opc: int) -> None:
             self.STATUS, self.OPC, self.NEXT = 0, opc, None
+            self.FOR = None  # the process CURRENT when it was started (WAIT or RUN_ENABLE)
+            self.OWNER = None  # OWNER_IS_LAST_ENABLER: the last to list or RUN_ENABLE it
 
     class Queue:  # RCLASS QUEUE
         def __init__(self, sentinel) -> None:
@@ -815,13 +906,19 @@ class Reference:
     END = object()  # the end of a wait-on chain (NULL is "on no chain")
     ENABLE, KILL = 1, 2
 
-    def __init__(self, code: Code) -> None:
+    def __init__(self, code: Code, pulses: frozenset = frozenset(),
+                 readings: frozenset = HAL_HIL) -> None:
         self.code = code
+        self.pulses = pulses
+        self.readings = readings
         self.pids = 0
         self.RUNQUEUE = self.Queue(self.Process(0, -1))
         self.eventq = [self.Queue(self.Process(0, -1)) for _ in code.events]
         self.count = [0 for _ in code.events]
         self.onids = [self.Onid(i) for i in range(len(code.monitors))]
+        self.due: dict[int, float] = {}  # OPC -> when the monitor's second entry is awakened
+        self.checks = 0
+        self.turn = 0
         self.CURRENT = None
         self.trace: list[tuple[str, int]] = []
         self.vars = dict(code.variables)
@@ -851,11 +948,13 @@ class Reference:
         self.all.append(new)
         return new
 
-    def SPROUT(self, ipc: int) -> None:
+    def SPROUT(self, ipc: int, mother=None) -> None:
+        """``mother``: a monitor's conclusion, sprouted at on-level for the interpreter it must
+        keep suspended (CURRENT at interpreter level)."""
         new = self.NEW_RECORD(ipc)
-        new.MOTHER = self.CURRENT
-        if self.CURRENT is not None:
-            self.CURRENT.DEPENDENTS += 1
+        new.MOTHER = self.CURRENT if mother is None else mother
+        if new.MOTHER is not None:
+            new.MOTHER.DEPENDENTS += 1
         self.trace.append(("sprout", new.pid))
         self.ENQUEUE(self.RUNQUEUE, new)
 
@@ -868,34 +967,45 @@ class Reference:
 
     def TERMINATE(self, who=None) -> None:
         who = self.CURRENT if who is None else who
-        assert who.DEPENDENTS == 0, "ACTIVE PROCESS DEPENDS ON BLOCK BEING EXITED"
+        if who.DEPENDENTS != 0:  # "ERROR("ACTIVE PROCESS DEPENDS ON BLOCK BEING EXITED"); WAIT;"
+            raise ActiveDependentsError(who.pid)
         who.dead = True
         self.trace.append(("terminate", who.pid))
-        # hal-hil's reading (scheduler.py): the dying process's own wait-ons are unchained,
-        # so a later WAIT_ENABLE can list them again (the SAIL leaves them on a dead record)
-        victim = who.WAITONS
-        who.WAITONS = self.END
-        while victim is not self.END:
-            old = victim
-            victim = victim.NEXT
-            old.NEXT = None
+        if OWN_WAITONS_UNCHAINED in self.readings:
+            # hal-hil (scheduler.py): "a process that terminates gives its wait-ons up". The
+            # seed's TERMINATE touches only MOM's: a dying process's own chain stays on its dead
+            # record, and "IF ONID:NEXT(MON) = NULL" keeps every later WAIT_ENABLE of it out
+            self.unchain(who, disable=False)
+        # "MOM <- PROCESSID:MOTHER(CURRENT);
+        #  TEMP <- PROCESSID:DEPENDENTS(MOM) <- PROCESSID:DEPENENTS(MOM) - 1;
+        #  IF PROCESSID:WAITTYPE(MOM)=1 AND TEMP=0
+        #  THEN BEGIN COMMENT: Must awaken mom;"
         mom = who.MOTHER
         if mom is not None:
             mom.DEPENDENTS -= 1
             temp = mom.DEPENDENTS
             if mom.WAITTYPE == 1 and temp == 0:  # must awaken mom
-                victim = mom.WAITONS
-                mom.WAITONS = self.END
-                while victim is not self.END:  # disable mom's wait ons
-                    self.DISABLE(victim)
-                    old = victim
-                    victim = victim.NEXT
-                    old.NEXT = None
+                # "VICTIM <- PROCESSID:WAITONS(MOM); PROCESSID:WAITONS(MOM) <- NULL;
+                #  WHILE VICTIM ≠ NULL DO BEGIN COMMENT: Disable mom's wait ons;
+                #  DISABLE(VICTIM); OLD <- VICTIM; VICTIM <- ONID:NEXT(VICTIM);
+                #  ONID:NEXT(OLD) <- NULL; END;"  ("When finally she wakes up, all her
+                # wait-monitors must be disabled.")
+                self.unchain(mom, disable=True)
                 mom.WAITTYPE = 0
                 self.trace.append(("wake", mom.pid))
                 self.ENQUEUE(self.RUNQUEUE, mom)
         if who is self.CURRENT:
             self.CURRENT = None
+
+    def unchain(self, p, disable: bool) -> None:
+        victim = p.WAITONS
+        p.WAITONS = self.END
+        while victim is not self.END:
+            if disable:
+                self.DISABLE(victim)
+            old = victim
+            victim = victim.NEXT
+            old.NEXT = None
 
     def WAIT(self) -> bool:
         cur = self.CURRENT
@@ -915,8 +1025,11 @@ class Reference:
         if mon.NEXT is None:
             mon.NEXT = self.CURRENT.WAITONS
             self.CURRENT.WAITONS = mon
+        if self.holder(mon) is self.CURRENT:
+            mon.OWNER = self.CURRENT
 
     def RUN_ENABLE(self, mon) -> None:
+        mon.OWNER = self.CURRENT
         if mon.STATUS & self.ENABLE != 0:
             return  # already going
         mon.STATUS &= ~self.KILL
@@ -925,9 +1038,71 @@ class Reference:
     def DISABLE(self, mon) -> None:
         mon.STATUS = self.KILL
 
-    def PUSHJ(self, mon) -> None:  # the monitor's first entry: enabled bit on, schedule itself
+    def holder(self, mon):
+        """The process whose WAITONS chain holds ``mon`` (one at most: the NEXT guard)."""
+        for p in self.all:
+            deb = p.WAITONS
+            while deb is not self.END:
+                if deb is mon:
+                    return p
+                deb = deb.NEXT
+        return None
+
+    # ---- a software monitor's two entries ("IMPLEMENTATION OF ON-MONITORS") -----------------
+    def PUSHJ(self, mon) -> None:
+        """The first entry: "1) look at its "enabled bit". If already on, dismiss. If not, turn
+        on. 2) clear all its working buffers (if any) 3) schedule its second entry (the monitor
+        itself) to be awakened at the appropriate intervals." One entry per monitor: "Only one
+        copy of an on-monitor ever exists." """
+        if mon.STATUS & self.ENABLE:
+            return
         mon.STATUS |= self.ENABLE
+        mon.FOR = mon.OWNER if OWNER_IS_LAST_ENABLER in self.readings else self.CURRENT
         self.trace.append(("start", mon.OPC))
+        self.due[mon.OPC] = self.turn  # awakened at the next servo pass
+
+    def MONITORS(self) -> None:
+        """The second entry of each monitor that is due: "1) look at its "kill bit". If on,
+        clear and dismiss. 2) execute the code for its check. 3) if condition satisfied, do
+        immediate stuff, instantiate the conclusion, and dismiss. 4) reschedule self at
+        appropriate interval. Dismiss." """
+        for opc in sorted(self.due):
+            if self.due[opc] > self.turn:
+                continue
+            mon, spec = self.onids[opc], self.code.monitors[opc]
+            if mon.STATUS & self.KILL:
+                mon.STATUS &= ~self.KILL
+                del self.due[opc]
+                continue
+            self.checks += 1
+            if not self.value(spec.condition):
+                self.due[opc] = self.turn + (spec.every_s or 1)
+                continue
+            self.trace.append(("fire", opc))
+            del self.due[opc]  # dismissed: not rescheduled
+            if FIRE_CLEARS_ENABLE in self.readings:
+                mon.STATUS &= ~self.ENABLE  # (the seed's "dismiss" leaves the bit on)
+            if spec.stop is not None:  # immediate stuff
+                for c in self.clocks:
+                    c[1] = min(c[1], 1)
+            if spec.conclusion is None:
+                continue
+            # Whose dependent the conclusion is. "during a move, the interpreter that initiated
+            # that move is suspended until it is complete. Therefore, if an on-test causes
+            # another interpreter to start, the suspended interpreter must remain suspended
+            # until the new one dies." and "WAITONS is list of dependent on-monitors active
+            # only during wait": a wait-on fired while the process whose chain holds it is in
+            # dependent wait makes a dependent of that process; else (the seed is silent:
+            # "Standard ON-monitors ... are treated directly, and not by these routines") of
+            # the process it was started for, CURRENT at its RUN_ENABLE
+            if OWNER_IS_LAST_ENABLER in self.readings:
+                mother = mon.FOR
+            else:
+                holder = self.holder(mon)
+                waiting = holder is not None and holder.WAITTYPE == 1
+                mother = holder if waiting else mon.FOR
+            if mother is not None and not mother.dead:
+                self.SPROUT(self.code.labels[spec.conclusion], mother)
 
     def EVENT_WAIT(self, e: int) -> bool:
         if self.count[e] > 0:
@@ -956,6 +1131,8 @@ class Reference:
             return x[1]
         if x[0] == "var":
             return self.vars[x[1]]
+        if x[0] == "call":  # THETA(jk): true at the drawn turns
+            return float((self.turn, int(x[2][0][1][1:])) in self.pulses)
         assert x[0] == "bin", x
         a, b = self.value(x[2]), self.value(x[3])
         return {"+": lambda: a + b, ">": lambda: float(a > b)}[x[1]]()
@@ -1023,7 +1200,8 @@ class Reference:
     def run(self) -> dict:
         self.SPROUT(self.code.entry)  # the first process (CURRENT is NULL: no mother)
         root = self.all[0]
-        for _ in range(TURNS):
+        for turn in range(TURNS):
+            self.turn = turn
             for c in list(self.clocks):  # servo level: the devices' last joints
                 c[1] -= 1
                 if c[1] <= 0:
@@ -1034,9 +1212,14 @@ class Reference:
                 if t[1] <= 0:
                     self.timers.remove(t)
                     self.AROUSE(t[0])
-            if self.LEVEL_ONE_INTERRUPT_HANDLER():
-                continue
-            if self.clocks or self.timers:
+            self.MONITORS()
+            try:
+                if self.LEVEL_ONE_INTERRUPT_HANDLER():
+                    continue
+            except ActiveDependentsError as halt:
+                self.trace.append(("error", halt.args[0]))
+                break
+            if self.clocks or self.timers or (self.due and turn < FIRE_TURNS):
                 continue
             waiting = [e for e, q in enumerate(self.eventq) if q.HEAD is not q.TAIL]
             if not waiting:
@@ -1047,19 +1230,22 @@ class Reference:
         return {"trace": self.trace, "printed": self.printed, "variables": self.vars,
                 "status": [o.STATUS for o in self.onids],
                 "listed": [o.NEXT is not None for o in self.onids],
-                "counts": self.count,
+                "going": sorted(self.due), "checks": self.checks, "counts": self.count,
                 "finished": root.dead and all(p.dead for p in self.all)}
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(PROGRAMS)
-def test_random_programs_schedule_as_the_seeds_reference_model(prog):
-    """Same trace (run, wait, wake, terminate, sprout, device, monitor starts, in order), same
-    output, variables, monitor status words, listings and event counts; everything ends."""
-    code = compile_program(prog)
-    expected = Reference(code).run()
-    assert expected["finished"]
-    assert run_real(code) == expected
+def test_random_programs_schedule_as_the_seeds_reference_model(drawn):
+    """Same trace (run, wait, wake, terminate, sprout, device, monitor starts and firings, in
+    order), same output, variables, monitor status words, listings, monitors still going,
+    condition checks and event counts; everything ends (or stops at a TERMINATE with live
+    dependents, in both)."""
+    prog, conclusions, pulses, block_disables = drawn
+    code = compile_program(prog, conclusions, block_disables)
+    expected = Reference(code, pulses).run()
+    assert expected["finished"] or expected["trace"][-1][0] == "error"
+    assert run_real(code, pulses) == expected
 
 
 def test_the_reference_model_on_a_fixed_program():
@@ -1074,8 +1260,79 @@ def test_the_reference_model_on_a_fixed_program():
         ("run", 2), ("device", 4), ("wait", 2), ("run", 3), ("wait", 3),
         ("terminate", 4), ("wake", 2), ("run", 2), ("wake", 3), ("terminate", 2),
         ("run", 3), ("terminate", 3), ("wake", 1), ("run", 1), ("terminate", 1)]
-    assert ref["printed"] == ["x 2"] and ref["status"] == [0, KILL, 0]
+    # m1 was killed at the wake; its next check (one more turn) clears the kill bit
+    assert ref["printed"] == ["x 2"] and ref["status"] == [0, 0, 0] and ref["going"] == []
     assert run_real(code) == ref
+
+
+def test_the_reference_model_with_a_monitor_that_fires_while_its_mover_waits():
+    """Worked by hand: a guarded move (WAIT_ENABLE m0; the move; WAIT), m0's condition true at
+    turn 2: it fires, stops the device (it ends next turn), and its conclusion, a dependent of
+    the mover, PAUSEs 3 turns: the device ends first and the mover sleeps on until the
+    conclusion has died, then wakes with m0 disabled."""
+    prog = [("wait_enable", 0), ("move", 5), ("wait",), ("print", "x")]
+    code = compile_program(prog, ([("pause", 3), ("print", "y")], None, None))
+    pulses = frozenset({(2, 0)})
+    ref = Reference(code, pulses).run()
+    assert ref["trace"] == [
+        ("sprout", 1), ("run", 1), ("device", 2), ("wait", 1), ("start", 0),  # turn 0
+        ("fire", 0), ("sprout", 3), ("run", 3), ("wait", 3),  # turn 2: fired, STOP g
+        ("terminate", 2),  # turn 3: the stopped device ends; the mover still has a dependent
+        ("wake", 3), ("run", 3), ("terminate", 3), ("wake", 1),  # turn 5
+        ("run", 1), ("terminate", 1)]  # turn 6
+    assert ref["printed"] == ["y 0", "x 0"] and ref["checks"] == 2
+    assert ref["status"] == [KILL, 0, 0] and ref["going"] == [] and ref["listed"] == [False] * 3
+    assert Reference(code, pulses, frozenset()).run() == ref  # the seed's text says the same
+    assert run_real(code, pulses) == ref
+
+
+def test_hal_hil_departs_from_the_seed_text_where_its_docstrings_say():
+    """The two readings hal-hil documents, each on a program where the seed's text gives
+    another schedule (the reference with the reading switched off)."""
+    # OWN_WAITONS_UNCHAINED: a child lists m1, waits with no dependents and terminates. The
+    # seed's TERMINATE disables and unchains only MOM's wait-ons ("VICTIM <-
+    # PROCESSID:WAITONS(MOM)"), so m1 stays chained to the dead record and the root's later
+    # WAIT_ENABLE of it ("IF ONID:NEXT(MON) = NULL") is void: the root's WAIT starts nothing.
+    prog = [("sprout", [("wait_enable", 1)]), ("wait",), ("wait_enable", 1), ("move", 2),
+            ("wait",)]
+    code = compile_program(prog)
+    hal = run_real(code)
+    assert hal == Reference(code).run()
+    seed = Reference(code, readings=HAL_HIL - {OWN_WAITONS_UNCHAINED}).run()
+    assert ("start", 1) in hal["trace"] and ("start", 1) not in seed["trace"]
+    assert hal["listed"] == [False, False, False] and seed["listed"] == [False, True, False]
+    # FIRE_CLEARS_ENABLE: m1, RUN_ENABLEd, fires at turn 1; RUN_ENABLE again at turn 2. The
+    # seed's monitor "instantiate[s] the conclusion, and dismiss[es]" leaving its enable bit on
+    # (only DISABLE, "ONID:STATUS(MON) <- KILL", clears it), so the second RUN_ENABLE finds it
+    # "Already going"; hal-hil clears the bit on firing and starts it again.
+    prog = [("run_enable", 1), ("pause", 2), ("run_enable", 1), ("pause", 2)]
+    code = compile_program(prog)
+    pulses = frozenset({(1, 1)})
+    hal = run_real(code, pulses)
+    assert hal == Reference(code, pulses).run()
+    seed = Reference(code, pulses, HAL_HIL - {FIRE_CLEARS_ENABLE}).run()
+    assert [e for e in hal["trace"] if e[0] in ("start", "fire")] == [
+        ("start", 1), ("fire", 1), ("start", 1)]
+    assert [e for e in seed["trace"] if e[0] in ("start", "fire")] == [("start", 1), ("fire", 1)]
+    assert hal["going"] == [1] and seed["going"] == []  # the seed's m1 is "enabled", unchecked
+
+
+@pytest.mark.xfail(strict=True, reason="hal-hil: a wait-on's conclusion goes to the last process "
+                   "that RUN_ENABLEd it (here dead: the conclusion is dropped), not to the mover "
+                   "whose WAIT started it")
+def test_a_wait_on_started_by_its_movers_wait_keeps_the_mover_suspended():
+    """The seed: "if an on-test causes another interpreter to start, the suspended interpreter
+    must remain suspended until the new one dies". p lists m1, its child q RUN_ENABLEs and
+    DISABLEs m1 and dies (while p PAUSEs), then p's move and WAIT start m1 as p's wait-on; m1
+    fires while p waits. hal-hil's Monitors took m1's owner from the last RUN_ENABLE (q, dead):
+    the conclusion never runs and p wakes when its device ends."""
+    prog = [("wait_enable", 1), ("sprout", [("run_enable", 1), ("disable", 1)]), ("pause", 1),
+            ("move", 3), ("wait",), ("print", "x")]
+    code = compile_program(prog, (None, [("print", "y")], None))
+    pulses = frozenset({(3, 1)})
+    seed = Reference(code, pulses, HAL_HIL - {OWNER_IS_LAST_ENABLER}).run()
+    assert seed["printed"] == ["y 0", "x 0"]
+    assert run_real(code, pulses) == seed
 
 
 def test_the_comparison_catches_a_scheduler_that_queues_the_woken_at_the_head(monkeypatch):
