@@ -248,6 +248,12 @@ def test_configs_of_random_yaml_are_refused_naming_the_key(tmp_path_factory, val
 GOOD_LINE = "(0000000001.000000) arm 181#3712000000000000"
 
 
+def test_an_11_bit_identifier_above_7ff_is_a_bad_line():
+    """Found by the fuzz below: python-can's reader takes ``800#`` as a standard frame."""
+    (event,) = decode_lines(["(0000000001.000000) arm 800#00\n"])
+    assert event.kind == "bad" and event.line == 1
+
+
 @FUZZ
 @given(lines=st.lists(st.one_of(st.just(GOOD_LINE), st.text(max_size=60),
                                 st.from_regex(r"\([0-9.]{1,20}\) [a-z0-9]{1,5} [0-9A-F#R.]{0,24}",

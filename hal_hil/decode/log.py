@@ -8,7 +8,8 @@ reader raises on is reported as a :class:`BadLine` with its number and the reade
 again on the lines after it. The
 reader skips empty lines; what it accepts but candump never writes is refused here too: a line
 that does not begin with ``(timestamp)`` (canplayer ignores those), an odd number of data hex
-digits, more than 8 data bytes in a classic frame or a length CAN FD does not have.
+digits, more than 8 data bytes in a classic frame or a length CAN FD does not have, an 11-bit
+identifier above 0x7FF.
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ def _plausible(text: str, msg: can.Message) -> bool:
     """What python-can accepts but candump never writes."""
     if text[:1] != "(" and text.lstrip()[:1] != "(":
         return False
+    if not msg.is_extended_id and not msg.is_error_frame and msg.arbitration_id > 0x7FF:
+        return False  # three hex digits past 7FF: no 11-bit identifier
     if msg.is_error_frame or msg.is_remote_frame:
         return True
     n = len(msg.data)
@@ -91,7 +94,9 @@ def iter_log(lines: Iterable[str], on_frame: Callable[[can.Message, int], Iterab
                 number += 1
         if msg is not None:
             n = msg.dlc
-            if (text[0] == "(" and len(msg.data) == n and n <= 8) or _plausible(text, msg):
+            if (text[0] == "(" and len(msg.data) == n and n <= 8
+                    and (msg.arbitration_id <= 0x7FF or msg.is_extended_id)) \
+                    or _plausible(text, msg):
                 yield from on_frame(msg, number)
                 continue
         yield from on_bad(BadLine(number, text.rstrip("\r\n")))
