@@ -793,12 +793,14 @@ class PropMachine(FakeMachine):
     def fired(self, w: Watch) -> None:
         """What ProgramRuntime does for a monitor that fires (``_fired``, then ``_drain``'s
         "fired"), at once: the immediate action, then the conclusion sprouted as a dependent of
-        the watch's owner, unless the owner has terminated."""
+        the mother the scheduler names (``conclusion_mother``: the waiting holder, else the
+        process it was started for, unless that one has terminated)."""
         self.sched.trace.append(("fire", w.onid.opc))
         if w.spec.stop is not None:
             self.stop(w.spec.stop)
-        if w.spec.conclusion is not None and w.owner is not None and w.owner.alive:
-            self.sched.sprout(self.code.labels[w.spec.conclusion], w.owner)
+        mother = self.sched.conclusion_mother(w.onid, w.owner)
+        if w.spec.conclusion is not None and mother is not None:
+            self.sched.sprout(self.code.labels[w.spec.conclusion], mother)
 
 
 def run_real(code: Code, pulses: frozenset = frozenset()) -> dict:
@@ -860,10 +862,9 @@ OWN_WAITONS_UNCHAINED = "TERMINATE unchains the dying process's own wait-ons"
 FIRE_CLEARS_ENABLE = "a monitor that fires clears its enable bit"
 OWNER_IS_LAST_ENABLER = "a conclusion's mother is the last process to list or RUN_ENABLE it"
 # the first two are hal-hil's documented readings (scheduler.py, monitors.py, docs/runtime.md);
-# the third is a known divergence from the seed's conclusion rule (see the strict xfail test
-# test_a_wait_on_started_by_its_movers_wait_keeps_the_mover_suspended): drop it from this set
-# when hal-hil is fixed
-HAL_HIL = frozenset({OWN_WAITONS_UNCHAINED, FIRE_CLEARS_ENABLE, OWNER_IS_LAST_ENABLER})
+# (OWNER_IS_LAST_ENABLER was a third, fixed: a wait-on's conclusion is its mover's dependent,
+# test_a_wait_on_started_by_its_movers_wait_keeps_the_mover_suspended)
+HAL_HIL = frozenset({OWN_WAITONS_UNCHAINED, FIRE_CLEARS_ENABLE})
 
 
 class ActiveDependentsError(Exception):
@@ -1317,15 +1318,12 @@ def test_hal_hil_departs_from_the_seed_text_where_its_docstrings_say():
     assert hal["going"] == [1] and seed["going"] == []  # the seed's m1 is "enabled", unchecked
 
 
-@pytest.mark.xfail(strict=True, reason="hal-hil: a wait-on's conclusion goes to the last process "
-                   "that RUN_ENABLEd it (here dead: the conclusion is dropped), not to the mover "
-                   "whose WAIT started it")
 def test_a_wait_on_started_by_its_movers_wait_keeps_the_mover_suspended():
     """The seed: "if an on-test causes another interpreter to start, the suspended interpreter
     must remain suspended until the new one dies". p lists m1, its child q RUN_ENABLEs and
     DISABLEs m1 and dies (while p PAUSEs), then p's move and WAIT start m1 as p's wait-on; m1
-    fires while p waits. hal-hil's Monitors took m1's owner from the last RUN_ENABLE (q, dead):
-    the conclusion never runs and p wakes when its device ends."""
+    fires while p waits. hal-hil's Monitors once took m1's owner from the last RUN_ENABLE (q,
+    dead): the conclusion never ran and p woke when its device ended."""
     prog = [("wait_enable", 1), ("sprout", [("run_enable", 1), ("disable", 1)]), ("pause", 1),
             ("move", 3), ("wait",), ("print", "x")]
     code = compile_program(prog, (None, [("print", "y")], None))

@@ -14,7 +14,7 @@ from typing import Protocol
 
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.expressions import Environment, ProgramError, evaluate, truth
-from hal_hil.runtime.scheduler import Onid, Process, Scheduler, SchedulerError
+from hal_hil.runtime.scheduler import ENABLE, Onid, Process, Scheduler, SchedulerError
 
 
 class Machine(Environment, Protocol):
@@ -79,13 +79,17 @@ class Interpreter:
                 elif op == "START_MOVE":
                     m.start_move(a[0], p)
                 elif op == "WAIT":
+                    for onid in p.waitons:  # the wait-ons this WAIT starts are started for p
+                        if not onid.status & ENABLE:
+                            m.monitor_owner(onid, p)
                     if sched.wait(p):
                         return "wait"
                 elif op == "WAIT_ENABLE":
                     if sched.wait_enable(p, self.onids[a[0]]):
                         m.monitor_owner(self.onids[a[0]], p)
                 elif op == "RUN_ENABLE":
-                    m.monitor_owner(self.onids[a[0]], p)
+                    if not self.onids[a[0]].status & ENABLE:  # (already going: it stays whose
+                        m.monitor_owner(self.onids[a[0]], p)  # it was)
                     sched.run_enable(self.onids[a[0]])
                 elif op == "DISABLE":
                     sched.disable(self.onids[a[0]])

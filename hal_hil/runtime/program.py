@@ -323,9 +323,9 @@ class ProgramRuntime:
                 w = item[1]
                 self._note("monitor", f"monitor {w.spec.name} fired"
                            + (f": STOP {w.spec.stop}" if w.spec.stop else ""))
-                owner = w.owner
-                if w.spec.conclusion is not None and owner is not None and owner.alive:
-                    self.sched.sprout(self.code.labels[w.spec.conclusion], owner)
+                mother = self.sched.conclusion_mother(w.onid, w.owner)
+                if w.spec.conclusion is not None and mother is not None:
+                    self.sched.sprout(self.code.labels[w.spec.conclusion], mother)
             elif kind == "started":
                 r = item[1]
                 st = ", ".join(f"{n} {status_text(b)}" for n, b in r.device.status().items())

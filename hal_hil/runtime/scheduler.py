@@ -169,6 +169,16 @@ class Scheduler:
             p.waitons.insert(0, onid)
         return onid in p.waitons
 
+    def conclusion_mother(self, onid: Onid, started_for: Process | None) -> Process | None:
+        """Whose dependent a fired monitor's conclusion is: "if an on-test causes another
+        interpreter to start, the suspended interpreter must remain suspended until the new one
+        dies", so the process whose wait-ons hold it, while that process is in dependent
+        wait; else the process it was started for (None, or a dead one: no conclusion)."""
+        holder = next((p for p in self.live.values() if onid in p.waitons), None)
+        if holder is not None and holder.waittype == DEPENDENT_WAIT:
+            return holder
+        return started_for if started_for is not None and started_for.alive else None
+
     def run_enable(self, onid: Onid) -> None:
         if onid.status & ENABLE:
             return  # already going
