@@ -277,3 +277,39 @@ def test_a_move_is_said_started_at_its_start_sync(tmp_path):
     (started,) = [x for x in lines if "started on SYNC" in x]
     assert started.startswith(f"[{r.started_at - pr.t0:7.3f} s]")
     assert started.endswith("j1_waist STARTED|RUNNING")
+
+
+def test_a_movers_wait_ons_end_with_its_device_even_while_another_process_blocks():
+    """The device ends at servo level while the program thread is held up by another process's
+    START_MOVE (enabling its joints): the mover's wait-on, due a moment later, must not fire
+    and give a mover that is about to wake a new dependent (it did: "active process depends on
+    block being exited")."""
+    b = builder()
+    k = b.monitor(MonitorSpec("late", ("bin", ">", ("call", "TIME", ()), num(1.08)),
+                              conclusion="concl"))
+    up = b.move(MoveSpec("upper", (ViaSpec((num(0.1), num(0.1), num(0.35)), num(0.5)),)))
+    wr = b.move(MoveSpec("wrist", (ViaSpec((num(0.2), num(0.1), num(0.2)), num(0.5)),)))
+    b.emit("SPROUT", "p1")
+    b.emit("SPROUT", "p2")
+    end(b)
+    b.label("p1")
+    b.emit("WAIT_ENABLE", k)
+    b.emit("PREPARE_MOVE", up)
+    b.emit("START_MOVE", up)
+    b.emit("WAIT")
+    b.emit("PRINT", (("str", "mover woke"),))
+    b.emit("TERMINATE")
+    b.label("p2")
+    b.emit("PAUSE", num(0.56))  # its START_MOVE blocks from 1.04 s to 1.14 s
+    b.emit("PREPARE_MOVE", wr)
+    b.emit("START_MOVE", wr)
+    end(b)
+    b.label("concl")
+    b.emit("PRINT", (("str", "conclusion"),))
+    end(b)
+    lines: list[str] = []
+    with EmbeddedRobot() as robot, MotionRuntime.running(robot.master) as rt:
+        pr = ProgramRuntime(b.build(), rt, out=lines.append)
+        pr.run(timeout_s=30)
+    assert "mover woke" in lines and "conclusion" not in lines
+    assert not [x for x in lines if "monitor late fired" in x]

@@ -33,7 +33,7 @@ from hal_hil.runtime.code import Code
 from hal_hil.runtime.expressions import ProgramError, evaluate
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
-from hal_hil.runtime.scheduler import EVENT_WAIT, Onid, Process, Scheduler
+from hal_hil.runtime.scheduler import DEPENDENT_WAIT, EVENT_WAIT, Onid, Process, Scheduler
 from hal_hil.trajectory import GoTable, TrajectoryError, Via, plan_at
 
 
@@ -84,6 +84,7 @@ class ProgramRuntime:
         self.t0 = self.clock.now()
         self.joint_index = {n: i for i, n in enumerate(motion.names)}
         self._checked = 0  # the last SYNC whose feedback the monitors were checked on
+        self._ending: dict[int, int] = {}  # mover pid -> its devices ended, not yet drained
         self._check_feedback_mapped()
         m.on_sync.append(self._servo_level)
         m.on_feedback.append(self._check_monitors)
@@ -243,12 +244,28 @@ class ProgramRuntime:
             if r.terminating and self.motion.advance_termination(dev):
                 self.motion.end_termination(dev)
                 self.running.remove(r)
+                self._ends_wait(r.record)
                 self.posted.append(("device", r))
         if self._checked < k - 1:  # SYNC k - 1's feedback never completed (a silent drive)
             self._check_monitors(k - 1)
         now = self.clock.now()
         while self.timers and self.timers[0][0] <= now + 1e-9:
             self.posted.append(("resume", heapq.heappop(self.timers)[2]))
+
+    def _ends_wait(self, record: Process) -> None:
+        """A device terminated at servo level: if it is the last dependent its mover waits on,
+        the mover's wait-ons are disabled now, before any further check (the seed's TERMINATE
+        does this at servo level; the scheduler hears of the termination only at interpreter
+        level, which another process's START_MOVE may hold up for many SYNCs, and a wait-on
+        firing meanwhile would give a mover that is about to wake a new dependent)."""
+        mom = record.mother
+        if mom is None or mom.waittype != DEPENDENT_WAIT:
+            return
+        ending = self._ending[mom.pid] = self._ending.get(mom.pid, 0) + 1
+        if mom.dependents - ending == 0:
+            with self._lock:
+                for onid in mom.waitons:
+                    Scheduler.disable(onid)
 
     def _check_monitors(self, k: int) -> None:
         """As soon as every drive has reported for SYNC k (else at SYNC k + 1): the THEN tags
@@ -338,6 +355,9 @@ class ProgramRuntime:
                            + (f" ({r.device.stopped_by})" if r.device.stopped_by else ""))
             elif kind == "device":  # terminated: its final status is what the run reports
                 self._account(item[1])
+                mom = item[1].record.mother
+                if mom is not None and mom.pid in self._ending:
+                    self._ending[mom.pid] -= 1
                 self.sched.terminate(item[1].record)
             elif kind == "error":
                 raise ProgramError(item[1])
