@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from can import BusState
 from canopen.sdo import SdoAbortedError
 
 from firmware_model.cia402 import BRAKE_RELEASED_STATES, OptionCodes
@@ -57,6 +58,8 @@ logger = logging.getLogger(__name__)
 EMCY_HEARTBEAT = 0x8130
 EMCY_SYNC_LENGTH = 0x8240
 EMCY_SYNC_LOST = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (monitoring on)
+EMCY_CAN_PASSIVE = 0x8120  # CAN controller in error passive (CiA 301)
+EMCY_BUS_OFF_RECOVERED = 0x8140  # recovered from bus-off (CiA 301); also the bus-off fault
 
 # Objects the drive works from: a write marks its parameters for recomputation.
 PARAM_OBJECTS = (0x2010, 0x2400, 0x2500, 0x2600, 0x2610, 0x2611, 0x2000, 0x605A, 0x605B,
@@ -284,6 +287,42 @@ class ServoNode:
         clears (EMCY 0x0000) unless the drive is still in a fault that a reset must clear."""
         if not self.drive.faulted and self.emcy.register:
             self.emcy.clear(self.now_us)
+
+    # ---- CAN controller error state (ISO 11898-1, reported by the bus) --- issue 10 ---------
+    can_state = BusState.ACTIVE
+
+    def can_state_changed(self, state: BusState) -> None:
+        """The node's CAN controller changed error state (python-can's BusState: ACTIVE, PASSIVE,
+        ERROR = bus-off); whoever runs the controller calls this (the rack, for the bus model).
+
+        CiA 301: entering error passive, EMCY 0x8120 (register bit 4, communication); back out
+        of bus-off, EMCY 0x8140; back to error active, the error reset EMCY (0x0000) unless
+        another error remains (a fault, a lost heartbeat). Bus-off itself is one of CiA 402's
+        abort-connection events: 0x6007 acts on it as on a lost heartbeat (1, the default:
+        fault 0x8140 with its fault reaction; 2 disable voltage; 3 quick stop; 0 nothing). The
+        EMCY of that moment cannot go out (the controller is off the bus): it is in 0x1003, and
+        the 0x8140 after the recovery tells the master. A node in bus-off hears nothing either,
+        so its SYNC (0x1006) and heartbeat (0x1016) monitors run out as on any lost bus."""
+        old, self.can_state = self.can_state, state
+        if state is old:
+            return
+        now = self.now_us
+        if state is BusState.ERROR:
+            option = self.store.value(0x6007)
+            if option == 1:
+                if not self.drive.faulted:
+                    self.drive.raise_fault(EMCY_BUS_OFF_RECOVERED)
+            else:
+                self.drive.connection_lost(option)
+            return
+        if old is BusState.ERROR:
+            self.emcy.emit(EMCY_BUS_OFF_RECOVERED, now, ERR_GENERIC | ERR_COMMUNICATION)
+        elif state is BusState.PASSIVE:
+            self.emcy.emit(EMCY_CAN_PASSIVE, now, ERR_GENERIC | ERR_COMMUNICATION)
+            return
+        if not self.drive.faulted and not self.hb_consumer.lost:
+            self.emcy.clear(now)
+    # ---- end of the CAN controller error state ----------------------------------------------
 
     # ---- frames out -----------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:

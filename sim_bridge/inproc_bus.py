@@ -5,7 +5,7 @@ bitrate. This one models the wire: a shared :class:`VirtualCanChannel` owns a vi
 (integer nanoseconds), transmits one frame at a time for its exact stuffed length at the
 configured bitrate, arbitrates pending frames by identifier (lowest wins, as on CAN), stamps each
 received frame with the virtual time its last bit left the wire, and accounts bus load. It can
-drop, delay or corrupt frames on request, for fault tests.
+drop, delay or corrupt frames on request, and hit them with detected errors, for fault tests.
 
 Time moves only when someone moves it, which makes runs deterministic:
 
@@ -20,6 +20,12 @@ Receivers either register a listener (``bus.add_listener(fn)``, called synchrono
 delivered message: the virtual-time way) or read with ``bus.recv()``, which returns what has
 been delivered and never waits (there is no wall time to wait for).
 
+Faults and error states (``FaultRule``; a controller's counters, error frames, bus-off and
+recovery): ``sim_bridge/wire_faults.py``.
+
+Not modelled: errors on an idle bus or on error frames, overload frames, and ACK errors: a frame
+always has an acknowledging receiver, as with python-can's virtual bus.
+
 Usage from python-can: ``can.Bus(interface="inproc", channel="arm", bitrate=1_000_000)``; buses
 with the same channel name share one wire. ``get_channel(name)`` returns the wire itself.
 """
@@ -29,15 +35,17 @@ from __future__ import annotations
 import heapq
 import itertools
 from collections import deque
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import can
 
 from hal_hil.can_timing import frame_bits
+from sim_bridge import can_errors as ce
+from sim_bridge.wire_faults import CanController, ErrorStates, FaultRule
 
 Listener = Callable[[can.Message], None]
+StateListener = Callable[[Any, can.BusState], None]
 
 _CHANNELS: dict[str, VirtualCanChannel] = {}
 
@@ -54,34 +62,12 @@ def remove_channel(name: str) -> None:
     _CHANNELS.pop(name, None)
 
 
-@dataclass
-class FaultRule:
-    """Applies to the next ``count`` frames matching ``can_id`` (None: any) / ``predicate``.
-
-    ``action``: "drop" (lost, never delivered), "delay" (held back ``delay_ns`` before it may
-    arbitrate), or "corrupt" (delivered with data XOR ``xor``, as an undetected error would).
-    """
-
-    action: str
-    can_id: int | None = None
-    count: int = 1
-    delay_ns: int = 0
-    xor: bytes = b"\xff"
-    predicate: Callable[[can.Message], bool] | None = None
-
-    def matches(self, msg: can.Message) -> bool:
-        if self.count <= 0:
-            return False
-        if self.can_id is not None and msg.arbitration_id != self.can_id:
-            return False
-        return self.predicate is None or self.predicate(msg)
-
-
-# A frame waiting for the wire: (ready_ns, arbitration id, seq, duration_ns, msg, sender).
-# A plain tuple, so the heap compares in C; seq is unique, so msg is never compared.
+# A frame waiting for the wire: (ready_ns, arbitration id, seq, duration_ns, msg, sender bus,
+# controller). A plain tuple, so the heap compares in C; seq is unique, so msg is never compared.
 _Pending = tuple
+_Hit = tuple  # (rule, ns the errored frame holds the wire)
 
-class VirtualCanChannel:
+class VirtualCanChannel(ErrorStates):
     """One CAN wire with a virtual clock."""
 
     def __init__(self, name: str, bitrate: int = 1_000_000) -> None:
@@ -102,10 +88,20 @@ class VirtualCanChannel:
         self._delivering = False
         self._flushing = False
         self._ns_cache: dict[tuple, int] = {}
-        self._next: tuple[_Pending, int] | None = None  # arbitration result, until it changes
+        self._next: tuple | None = None  # arbitration result, until it changes
+        self._nfaults = 0  # len(faults) when _next was computed: a new rule invalidates it
+        self._controllers: list[CanController] = []
+        # insertion-ordered (deterministic): counters not zero / bus-off / suspended
+        self._dirty: dict[CanController, None] = {}
+        self._bus_off: dict[CanController, None] = {}
+        self._suspended: dict[CanController, None] = {}
+        self._deaf: set[InProcessBus] = set()  # every controller of the connection bus-off
+        self._run_ns = ce.RECESSIVE_RUN_BITS * 1_000_000_000 // bitrate
         self.frames_delivered = 0
         self.frames_dropped = 0
         self.frames_refused = 0  # a sender's transmit queue was full (the bus is saturated)
+        self.frames_errored = 0  # transmissions hit by an error (each retransmission counts)
+        self.frames_aborted = 0  # pending in a controller when it went bus-off
         self.offered_bits = 0
 
     # ---- time -------------------------------------------------------------------------------
@@ -171,7 +167,8 @@ class VirtualCanChannel:
             ns = self._ns_cache[key] = frame_bits(*key) * 1_000_000_000 // self.bitrate
         return ns
 
-    def submit(self, msg: can.Message, sender: InProcessBus | None) -> None:
+    def submit(self, msg: can.Message, sender: InProcessBus | None,
+               ctl: CanController | None = None) -> None:
         duration = self.frame_ns(msg)
         self.offered_bits += duration * self.bitrate // 1_000_000_000  # refused ones too
         if sender is not None and sender.tx_pending >= sender.tx_queue_len:
@@ -180,7 +177,7 @@ class VirtualCanChannel:
                 f"transmit buffer full ({sender.tx_queue_len} frames waiting for the bus)")
         ready = self.now_ns
         for rule in self.faults:
-            if rule.matches(msg):
+            if rule.action != "error" and rule.matches(msg):
                 rule.count -= 1
                 if rule.action == "drop":
                     self.frames_dropped += 1
@@ -191,10 +188,13 @@ class VirtualCanChannel:
                     data = bytes(b ^ rule.xor[i % len(rule.xor)] for i, b in enumerate(msg.data))
                     msg = _copy(msg, data)
                 break
-        heapq.heappush(self._pending, (ready, msg.arbitration_id, next(self._seq), duration,
-                                       msg, sender))
         if sender is not None:
             sender.tx_pending += 1
+        if self._bus_off and ctl in self._bus_off:
+            ctl.held.append((msg, duration))  # bus-off: it waits for the recovery
+            return
+        heapq.heappush(self._pending, (ready, msg.arbitration_id, next(self._seq), duration,
+                                       msg, sender, ctl))
         self._next = None
         if not (self._delivering or self._flushing):
             self.flush()
@@ -219,43 +219,78 @@ class VirtualCanChannel:
         finally:
             self._flushing = False
 
-    def _arbitrate(self) -> tuple[_Pending, int]:
-        """The frame that wins the bus next, and when it starts (cached until the pending
-        set changes)."""
-        if self._next is not None:
-            return self._next
+    def _arbitrate(self) -> tuple[_Pending, int, int, _Hit | None]:
+        """The frame that wins the bus next, when it starts and ends, and the error rule that
+        hits it (cached until the pending set or the list of fault rules changes)."""
+        nxt = self._next
+        if nxt is not None and self._nfaults == len(self.faults):
+            return nxt
         pending = self._pending
-        first = pending[0]  # heap: [0] is the earliest ready
-        start = first[0] if first[0] > self._bus_free_ns else self._bus_free_ns
-        if len(pending) == 1:
-            self._next = (first, start)
-            return self._next
-        winner = min((p for p in pending if p[0] <= start), key=_by_id)
-        self._next = (winner, start)
-        return self._next
+        free = self._bus_free_ns
+        if self._suspended:
+            winner, start = self._arbitrate_suspended(free)
+        else:
+            first = pending[0]  # heap: [0] is the earliest ready
+            start = first[0] if first[0] > free else free
+            winner = first if len(pending) == 1 else \
+                min((p for p in pending if p[0] <= start), key=_by_id)
+        end = start + winner[3]
+        hit = None
+        self._nfaults = len(self.faults)
+        if self._nfaults:
+            hit = self._hit(winner, start, end)
+            if hit is not None:
+                end = start + hit[1]
+        self._next = nxt = (winner, start, end, hit)
+        return nxt
+
+    def _arbitrate_suspended(self, free: int) -> tuple[_Pending, int]:
+        """Arbitration while error-passive transmitters sit out their suspend transmission."""
+        susp = self._suspended
+        for c in [c for c in susp if c.suspend_ns <= free]:
+            del susp[c]
+
+        def ready(p: _Pending) -> int:
+            c = p[6]
+            return c.suspend_ns if c in susp and c.suspend_ns > p[0] else p[0]
+
+        start = max(free, min(ready(p) for p in self._pending))
+        return min((p for p in self._pending if ready(p) <= start), key=_by_id), start
+
+    def _hit(self, p: _Pending, start: int, end: int) -> _Hit | None:
+        for rule in self.faults:
+            if rule.action == "error" and rule.hits(p[4], p[6], start, end):
+                bits = round(p[3] * self.bitrate / 1e9)
+                after = rule.after_bits
+                if after is not None:
+                    after = max(1, min(after, bits - 11))
+                return rule, ce.errored_frame_bits(bits, after) * 1_000_000_000 // self.bitrate
+        return None
 
     def _next_frame_end(self) -> int | None:
         if not self._pending:
             return None
-        winner, start = self._arbitrate()
-        return start + winner[3]
+        return self._arbitrate()[2]
 
     def _deliver_next(self) -> None:
-        winner, start = self._arbitrate()
+        winner, start, end, hit = self._arbitrate()
         self._next = None
+        runs = self._recessive_before(start) if self._bus_off else None
+        if hit is not None:
+            self._bus_error(winner, start, end, hit[0], runs)
+            return
         if self._pending[0] is winner:
             heapq.heappop(self._pending)
         else:
             self._pending.remove(winner)
             heapq.heapify(self._pending)
-        duration = winner[3]
-        end = start + duration
         sender = winner[5]
         if sender is not None:
             sender.tx_pending -= 1
-        self._busy_ns += duration
+        self._busy_ns += end - start
         self._bus_free_ns = end
         self.now_ns = max(self.now_ns, end)
+        changes = self._frame_ok(winner[6], end) if self._dirty else None
         # The receivers get the sent Message itself, stamped (no copy: this is the hot path;
         # a corrupted frame was copied at submit, so no sender's object is altered there).
         msg = winner[4]
@@ -268,9 +303,14 @@ class VirtualCanChannel:
         try:
             for mon in self.monitors:
                 mon(msg)
-            for bus in self.buses:
+            for bus in self.buses if not self._deaf else \
+                    [b for b in self.buses if b not in self._deaf]:
                 if bus is not sender or bus.receive_own_messages:
                     bus._deliver(msg)
+            if runs is not None:
+                self._recessive_after(runs, end)
+            if changes:
+                self._announce(changes, end)
         finally:
             self._delivering = was
 
@@ -305,20 +345,38 @@ def _copy(msg: can.Message, data: bytes, **kw: Any) -> can.Message:
 
 
 class InProcessBus(can.BusABC):
-    """A python-can bus on a :class:`VirtualCanChannel`."""
+    """A python-can bus on a :class:`VirtualCanChannel`: one CAN controller, or one per key
+    after :meth:`use_controllers`."""
 
     def __init__(self, channel: Any = "inproc0", bitrate: int = 1_000_000,
                  receive_own_messages: bool = False, tx_queue_len: int = 64,
-                 **kwargs: Any) -> None:
+                 receive_error_frames: bool = True, **kwargs: Any) -> None:
         self.tx_queue_len = tx_queue_len  # frames that may wait for the bus, as a controller's
         self.tx_pending = 0
         self.channel_info = f"in-process CAN channel {channel!r}"
         self.wire = get_channel(str(channel), bitrate)
         self.receive_own_messages = receive_own_messages
+        self.receive_error_frames = receive_error_frames
         self._queue: deque[can.Message] = deque()
         self._listeners: list[Listener] = []
+        self.controllers: dict[Any, CanController] = {None: CanController(self, None)}
+        self._default: CanController | None = self.controllers[None]
+        self.on_controller_state: StateListener | None = None
         self.wire.buses.append(self)
+        self.wire._rewire()
         super().__init__(channel=channel, **kwargs)
+
+    def use_controllers(self, keys: Iterable[Any],
+                        on_state: StateListener | None = None) -> None:
+        """This connection stands for one CAN controller per key from now on (each counts its
+        own errors; send with :meth:`send_from`); ``on_state(key, state)`` is called when one's
+        error state changes. Only before it has sent anything."""
+        if self.tx_pending or any(c.tec or c.rec for c in self.controllers.values()):
+            raise ValueError("use_controllers: the connection has already been on the bus")
+        self.controllers = {k: CanController(self, k) for k in keys}
+        self._default = None
+        self.on_controller_state = on_state
+        self.wire._rewire()
 
     def add_listener(self, fn: Listener) -> None:
         """Call ``fn(msg)`` synchronously for each frame delivered to this bus."""
@@ -333,10 +391,34 @@ class InProcessBus(can.BusABC):
         else:
             self._queue.append(msg)
 
+    def _deliver_error(self, msg: can.Message) -> None:
+        """An error frame of one of its controllers (SocketCAN: not subject to the filters)."""
+        if not self.receive_error_frames:
+            return
+        if self._listeners:
+            for fn in self._listeners:
+                fn(msg)
+        else:
+            self._queue.append(msg)
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if not self.wire:
-            raise can.CanOperationError("bus is shut down")
-        self.wire.submit(msg, self)
+        if self._default is None:
+            raise can.CanOperationError(
+                "this connection sends through its controllers: send_from(key, msg)")
+        self.wire.submit(msg, self, self._default)
+
+    def send_from(self, key: Any, msg: can.Message) -> None:
+        """Send ``msg`` through the controller called ``key`` (:meth:`use_controllers`)."""
+        self.wire.submit(msg, self, self.controllers[key])
+
+    @property
+    def state(self) -> can.BusState:
+        """The controller's error state: ACTIVE, PASSIVE or ERROR (bus-off); with several
+        controllers, the worst of them."""
+        return max((c.state for c in self.controllers.values()), key=lambda s: s.value)
+
+    def controller_state(self, key: Any = None) -> can.BusState:
+        return self.controllers[key].state
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if self._queue:
@@ -346,10 +428,9 @@ class InProcessBus(can.BusABC):
     def shutdown(self) -> None:
         if self in self.wire.buses:
             self.wire.buses.remove(self)
+            self.wire._rewire()
         super().shutdown()
 
     @staticmethod
     def _detect_available_configs() -> list[dict[str, Any]]:
         return [{"interface": "inproc", "channel": name} for name in _CHANNELS]
-
-

@@ -13,6 +13,19 @@ given, so brakes, heartbeats and timeouts still progress; a node with SYNC monit
 
 The clock is a function returning microseconds: the in-process channel's virtual time for the
 embedded default, ``time.monotonic`` for real time (``hal-sim``).
+
+CAN controllers (issue 10): a real rack has six CAN controllers, each with its own error
+counters; the one bus connection here stands for all of them. On the in-process bus the rack
+declares one controller per node (``InProcessBus.use_controllers``, keyed by node id) and sends
+each node's frames through its own (``send_from(node_id, msg)``): an error detected on a node's
+frame counts against that node's transmit counter, and every node on the wire (the other five
+here, the host, any other connection) counts a receive error. The bus reports each
+controller's state changes back; the rack hands them to the node (``ServoNode.can_state_changed``:
+its EMCYs and its 0x6007 reaction) and, while a node's controller is bus-off, neither gives the
+node any frame (SYNC included) nor lets it send: its drive's CAN driver discards what the node
+sends meanwhile (a heartbeat or TPDO would be stale by the time the bus is back), so its
+heartbeat stops on the wire. On any other python-can bus the rack sends as before, through
+the connection's one controller.
 """
 
 from __future__ import annotations
@@ -27,7 +40,7 @@ from firmware_model.cia402 import Command
 from firmware_model.drive_profile import profile_named
 from firmware_model.node import ServoNode
 from sim_bridge.config import JointConfig, RackConfig
-from sim_bridge.inproc_bus import VirtualCanChannel
+from sim_bridge.inproc_bus import InProcessBus, VirtualCanChannel
 from sim_bridge.plant import JointSpec, MujocoPlant
 
 logger = logging.getLogger(__name__)
@@ -76,6 +89,12 @@ class Rack:
         for jc in config.joints:
             specs.append(JointSpec(jc.name, 1.0, jc.brake.holding, jc.initial_position))
         self.plant = MujocoPlant(config.model, specs, obstacles=config.obstacles)
+        # ---- per-node CAN controllers (in-process bus; module docstring) ----
+        self._deaf: set[int] = set()  # nodes whose controller is bus-off
+        self.bus_off_discarded = 0  # frames a node sent while its controller was bus-off
+        self._per_node = isinstance(bus, InProcessBus)
+        if self._per_node:
+            bus.use_controllers([jc.node_id for jc in config.joints], self._can_state)
         self.nodes: list[ServoNode] = []
         for i, jc in enumerate(config.joints):
             prismatic = self.plant.is_prismatic(i)
@@ -86,13 +105,14 @@ class Rack:
             cpu = jc.counts_per_unit(prismatic)
             self.plant.ports[i].set_resolution(cpu)
             lo, hi = self.plant.joint_range(i)
-            node = ServoNode(jc.node_id, self.plant.ports[i], self._transmit,
+            node = ServoNode(jc.node_id, self.plant.ports[i], self._transmitter(jc.node_id),
                              profile=profile_named(jc.profile),
                              servo_period_us=self.servo_us,
                              stored=commissioning(jc, cpu, prismatic, lo, hi,
                                                   config.master_node_id,
                                                   config.master_heartbeat_timeout_ms))
             self.nodes.append(node)
+        self._by_id = {n.id: n for n in self.nodes}
         self._routes: dict[int, list[ServoNode]] = {}
         self._route_key = -1
         self.time_us = clock()
@@ -107,10 +127,41 @@ class Rack:
         self.taps: list[Callable[[can.Message], None]] = []
 
     # ---- bus side ---------------------------------------------------------------------------
-    def _transmit(self, can_id: int, data: bytes) -> None:
+    def _transmitter(self, node_id: int) -> Callable[[int, bytes], None]:
+        """What node ``node_id`` sends through: its own controller on the in-process bus."""
+        if not self._per_node:
+            return self._transmit
+
+        def transmit(can_id: int, data: bytes) -> None:
+            if node_id in self._deaf:
+                self.bus_off_discarded += 1
+                return
+            self._transmit(can_id, data, node_id)
+
+        return transmit
+
+    def _can_state(self, node_id: int, state: can.BusState) -> None:
+        """The bus: node ``node_id``'s CAN controller changed error state."""
+        if state is can.BusState.ERROR:
+            self._deaf.add(node_id)
+        else:
+            self._deaf.discard(node_id)
+        self._by_id[node_id].can_state_changed(state)
+        self._report_states()
+
+    def _hearing(self) -> list[ServoNode]:
+        """The nodes that receive: all but those whose controller is bus-off."""
+        if not self._deaf:
+            return self.nodes
+        return [n for n in self.nodes if n.id not in self._deaf]
+
+    def _transmit(self, can_id: int, data: bytes, node_id: int | None = None) -> None:
         msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
         try:
-            self.bus.send(msg)
+            if node_id is None:
+                self.bus.send(msg)
+            else:
+                self.bus.send_from(node_id, msg)  # type: ignore[attr-defined]
             if self.taps:
                 msg.timestamp = time.time()
                 for tap in self.taps:
@@ -168,11 +219,12 @@ class Rack:
             self.poll()
         if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in (
                 n.sync_cob_id for n in self.nodes):
-            for n in self.nodes:
+            for n in self._hearing():
                 n.on_frame(can_id, data, msg.is_remote_frame)
         else:
             for n in self._routing().get(can_id, ()):
-                n.on_frame(can_id, data, msg.is_remote_frame)
+                if not self._deaf or n.id not in self._deaf:
+                    n.on_frame(can_id, data, msg.is_remote_frame)
         self._report_states()
 
     # ---- time -------------------------------------------------------------------------------
@@ -305,9 +357,10 @@ class Rack:
         self.free_running = False
         self.last_sync_us = now
         self.syncs += 1
-        for n in self.nodes:
+        hearing = self._hearing()
+        for n in hearing:
             n.sync_received()
-        for n in self.nodes:
+        for n in hearing:
             n.transmit_sync_pdos()
         # Real time: exactly one SYNC period of servo ticks per SYNC, the drives' time moves
         # with the master's SYNC whatever the delay with which this process saw it. Virtual
