@@ -39,10 +39,18 @@ class CandumpWriter:
             self._f.close()
 
 
+CAN_ERR_FLAG = 0x20000000  # linux/can.h: an error frame's can_id, as candump prints it
+
+
 def candump_line(msg: can.Message, channel: str = "vcan0") -> str:
-    """One ``candump -L`` line for a received message."""
-    return candump_text(round(msg.timestamp * 1e6), msg.arbitration_id, bytes(msg.data),
-                        channel, msg.is_extended_id, msg.is_remote_frame, msg.dlc)
+    """One ``candump -L`` line for a received message. An error frame is written as candump
+    writes one, ``200000XX#`` + 8 bytes: its class bits with CAN_ERR_FLAG (python-can's
+    socketcan gives the class bits alone, the in-process bus the flag too)."""
+    can_id, extended = msg.arbitration_id, msg.is_extended_id
+    if msg.is_error_frame:
+        can_id, extended = CAN_ERR_FLAG | (can_id & 0x1FFFFFFF), True
+    return candump_text(round(msg.timestamp * 1e6), can_id, bytes(msg.data), channel,
+                        extended, msg.is_remote_frame, msg.dlc)
 
 
 def candump_text(t_us: int, can_id: int, data: bytes, channel: str = "vcan0",

@@ -51,6 +51,11 @@ NMT_START, NMT_RESET_NODE = 0x01, 0x81
 MODES = {"csp": cia402.Mode.CSP, "segments": cia402.Mode.SEGMENT_TABLES}
 
 
+# EMCY codes that report a condition the drive runs on (CiA 301 communication warnings); any
+# other non-zero code ends the move of the joint that sent it
+EMCY_WARNINGS = {0x8120: "CAN in error passive mode"}
+
+
 class MasterError(RuntimeError):
     """A drive that does not boot, answers the wrong identity, or refuses its configuration."""
 
@@ -197,7 +202,10 @@ class Master:
         code, reg = struct.unpack_from("<HB", data)
         link.error_code, link.error_register = code, reg
         link.emcy_log.append(code)
-        if code and self.on_emcy is not None and not self.stopping:
+        if code in EMCY_WARNINGS:
+            logger.warning("%s: EMCY 0x%04X (%s), a warning: the drive runs on",
+                           self._who(link), code, EMCY_WARNINGS[code])
+        elif code and self.on_emcy is not None and not self.stopping:
             self.on_emcy(link, code)
         self.clock.changed()
 
@@ -261,8 +269,16 @@ class Master:
         self.send(link.layout.rpdos["rpdo3"].cob_id, struct.pack("<H", 1))
 
     def _sync(self) -> None:
-        self.send(0x080, b"")
+        try:
+            self.send(0x080, b"")
+        except can.CanError as exc:  # the host's own controller is bus-off or its queue full:
+            self.sync_send_errors += 1  # the drives see SYNC lost and stop by themselves
+            if self.sync_send_errors == 1 or self.sync_send_errors % 1000 == 0:
+                logger.error("SYNC not sent (%d so far): %s", self.sync_send_errors, exc)
+            return
         self._after_sync()
+
+    sync_send_errors = 0
 
     def _after_sync(self) -> None:
         self.sync_count += 1

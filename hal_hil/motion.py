@@ -203,7 +203,9 @@ class MotionRuntime:
             return
         for d in dev.drivers:
             if d.link is link:
-                d.status = (d.status & ~RUNNING) | ERROR
+                if d.running:  # a drive that reported and runs on (a warning, a lost
+                    d.stop()  # heartbeat) is quick-stopped with the rest; one in Fault ignores it
+                d.status = (d.status & ~(RUNNING | STOPPED)) | ERROR
                 dev.errors[link.cfg.name] = link.error_code
         if dev.stopped_by is None:
             dev.stopped_by = why

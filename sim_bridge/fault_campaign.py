@@ -62,6 +62,7 @@ class Case:
     mode: str
     notes: dict = field(default_factory=dict)  # what the injection counted (frames dropped)
     host_dead: bool = False
+    others: list = field(default_factory=list)  # bus connections the injection opened
 
     @property
     def wire(self):
@@ -74,7 +75,9 @@ class Case:
         """A further bus connection on the same wire (another controller)."""
         from sim_bridge.inproc_bus import InProcessBus
 
-        return InProcessBus(self.robot.arm.channel_name, bitrate=self.wire.bitrate)
+        bus = InProcessBus(self.robot.arm.channel_name, bitrate=self.wire.bitrate)
+        self.others.append(bus)
+        return bus
 
 
 @dataclass(frozen=True)
@@ -152,6 +155,26 @@ def drop_ids(can_id: int, count: int) -> Callable[[Case], None]:
     return inject
 
 
+def bus_errors(p: float) -> Callable[[Case], None]:
+    """Each transmission hit by a detected error (a CRC error every node sees) with
+    probability ``p``: error frames, error counters, and CAN's own retransmission."""
+    def inject(case: Case) -> None:
+        from sim_bridge.inproc_bus import FaultRule
+
+        case.wire.faults.append(FaultRule("error", count=10**9,
+                                          predicate=lambda m: case.rng.random() < p))
+    return inject
+
+
+def error_burst(ms: float) -> Callable[[Case], None]:
+    """Every frame on the wire hit for ``ms`` (a loose connector, a welder nearby)."""
+    def inject(case: Case) -> None:
+        from sim_bridge.inproc_bus import FaultRule
+
+        case.wire.faults.append(FaultRule.burst(case.wire.now_ns, round(ms * 1e6)))
+    return inject
+
+
 def power_loss(node_id: int, off_s: float) -> Callable[[Case], None]:
     def inject(case: Case) -> None:
         node = case.node(node_id)
@@ -221,6 +244,12 @@ FAULTS: tuple[Fault, ...] = (
             drop_at_drive(3, p / 100), node=3,
             expect="^completed$" if p == 1 else "^completed$|^EMCY 0xFF10 from j3_boom")
       for p in (1, 5, 10)),
+    Fault("bus_errors_1", "1% of transmissions hit by a detected (CRC) error, retransmitted",
+          bus_errors(0.01), expect="^completed$"),
+    Fault("bus_errors_5", "5% of transmissions hit by a detected (CRC) error, retransmitted",
+          bus_errors(0.05), expect="^completed$"),
+    Fault("error_burst", "a 50 ms burst of bus errors (every frame hit)", error_burst(50),
+          expect=r"^EMCY 0x(8140|FF10) from"),
     Fault("heartbeat_lost", "node 4's heartbeat lost for good (its 0x704 frames dropped)",
           drop_ids(0x704, 10**9), node=4, expect=r"^j4_wrist_roll lost"),
     Fault("sync_lost_3", "SYNC lost for 3 periods", drop_ids(0x080, 3),
@@ -390,6 +419,8 @@ def _run(robot: EmbeddedRobot, fault: Fault, mode: str, seed: int) -> Outcome:
     cancel()
     sample()
     wire.monitors.remove(heard)
+    for bus in case.others:
+        bus.shutdown()
     if fault.from_contact:
         t_fault = next((x.t_ns for x in samples if x.contact), t_fault)
     return _measure(robot, fault, mode, device, samples, t_fault, period_ns, host_error,

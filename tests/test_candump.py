@@ -39,3 +39,16 @@ def test_whole_lines_from_several_threads(tmp_path):
     lines = path.read_text().splitlines()
     assert len(lines) == 12000 and all(LINE.match(x) for x in lines)
     assert len(list(can.CanutilsLogReader(str(path)))) == 12000
+
+
+def test_error_frames_are_written_as_candump_writes_them():
+    import can
+
+    from hal_hil.candump import candump_line
+
+    # python-can's socketcan: the class bits without CAN_ERR_FLAG (here CAN_ERR_PROT | BUSERROR)
+    msg = can.Message(timestamp=1.5, arbitration_id=0x88, is_error_frame=True,
+                      data=bytes([0, 0, 0x80, 0x19, 0, 0, 0x08, 0]), is_extended_id=False)
+    assert candump_line(msg, "can0") == "(0000000001.500000) can0 20000088#0000801900000800"
+    msg.arbitration_id = 0x20000088  # the in-process bus's monitors: the flag already in
+    assert candump_line(msg, "can0").endswith(" 20000088#0000801900000800")
