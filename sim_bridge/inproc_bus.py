@@ -383,18 +383,16 @@ class InProcessBus(can.BusABC):
         self._listeners.append(fn)
 
     def _deliver(self, msg: can.Message) -> None:
-        if not self._matches_filters(msg):
-            return
-        if self._listeners:
-            for fn in self._listeners:
-                fn(msg)
-        else:
-            self._queue.append(msg)
+        if self._matches_filters(msg):
+            self._hand(msg)
 
     def _deliver_error(self, msg: can.Message) -> None:
         """An error frame of one of its controllers (SocketCAN: not subject to the filters)."""
-        if not self.receive_error_frames:
-            return
+        if self.receive_error_frames:
+            self._hand(msg)
+
+    def _hand(self, msg: can.Message) -> None:
+        """To the listeners, else to the receive queue."""
         if self._listeners:
             for fn in self._listeners:
                 fn(msg)
