@@ -45,7 +45,8 @@ def test_run_a_program_in_segment_mode_with_a_candump(tmp_path: Path, capsys):
     assert main(["run", str(PROGRAMS / "two_groups.al"), "--mode", "segments",
                  "--candump", str(log), "--out", str(tmp_path / "run"), "--no-plots"]) == 0
     out = capsys.readouterr().out
-    assert "wrist saw upper_done" in out and "\ndone\nrun folder: " in out
+    assert "wrist saw upper_done" in out and "\ndone\n" in out
+    assert "] monitor boom_guard never fired (" in out.split("\ndone\n")[1]  # said at the end
     assert out.count("STARTED|TERMINATED") == 15  # upper 3, wrist 3 + 3, ARM 6
     assert len(list(can.CanutilsLogReader(str(log)))) > 500
 

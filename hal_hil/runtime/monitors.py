@@ -56,6 +56,8 @@ class Monitors:
         self.scheduled: dict[int, Watch] = {}
         self.now = 0.0
         self.checks = 0
+        self.checked = [0] * len(specs)  # per monitor: its checks
+        self.fired = [0] * len(specs)  # per monitor: how often it fired
 
     def start(self, onid: Onid) -> None:
         """The seed's first entry: enable bit on, buffers cleared, check scheduled."""
@@ -75,6 +77,7 @@ class Monitors:
                 del self.scheduled[opc]
                 continue
             self.checks += 1
+            self.checked[opc] += 1
             try:
                 holds = truth(w.spec.condition, env)
             except (ProgramError, ArithmeticError, ValueError, LookupError, TypeError) as exc:
@@ -87,6 +90,7 @@ class Monitors:
             if holds:
                 w.onid.status &= ~ENABLE
                 del self.scheduled[opc]
+                self.fired[opc] += 1
                 self.fire(w)
             else:
                 w.due = now + (w.spec.every_s or self.period_s)

@@ -383,6 +383,11 @@ class ProgramRuntime:
         finally:  # the servo level goes with the program
             self.master.on_sync.remove(self._servo_level)
             self.master.on_feedback.remove(self._check_monitors)
+        m = self.monitors
+        for opc, spec in enumerate(self.code.monitors):  # what each monitor did, said once
+            if not m.fired[opc]:
+                self._note("monitor", f"monitor {spec.name} never fired ({m.checked[opc]} "
+                           f"check{'s' * (m.checked[opc] != 1)})")
 
     def _run(self, root: Process, deadline: float, timeout_s: float) -> None:
         while True:
