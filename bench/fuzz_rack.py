@@ -35,6 +35,7 @@ def main() -> int:
         "frames": r.frames, "seed": args.seed, "wall_s": round(r.seconds, 2),
         "frames_per_s": round(r.frames_per_s), "bus_s": round(r.bus_s, 2),
         "slowest_frame_ms": round(r.slowest_s * 1e3, 2), "slowest_frame": r.slowest_frame,
+        "sdo_requests": r.sdo_requests, "sdo_refused_checked_unchanged": r.sdo_refused,
         "errors": r.errors[:20], "errors_total": len(r.errors),
         "not_recovered_after_reset": r.not_recovered,
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),

@@ -2,8 +2,9 @@
 single frame may cost unbounded work, and afterwards an NMT reset node brings every drive back
 to a state a master can configure.
 
-Frames are seeded (the same seed, the same frames) and weighted toward what a drive listens
-to: NMT, SYNC, its RPDOs, SDO requests (random, and well-formed ones to random objects) and
+Every SDO request the drive answers with an abort is checked to have left its object store as
+it was (a refused input changes no state). Frames are seeded (the same seed, the same frames)
+and weighted toward what a drive listens to: NMT, SYNC, its RPDOs, SDO requests (random, and well-formed ones to random objects) and
 heartbeats, with a share of other identifiers; lengths 0-8, random bytes. Virtual time moves
 0-2 ms between frames. ``bench/fuzz_rack.py`` runs a million; a test runs a few thousand.
 """
@@ -37,6 +38,8 @@ class FuzzReport:
     slowest_frame: str = ""
     errors: list[str] = field(default_factory=list)
     not_recovered: list[str] = field(default_factory=list)
+    sdo_requests: int = 0
+    sdo_refused: int = 0  # answered with an abort; each checked to have changed nothing
 
     @property
     def frames_per_s(self) -> float:
@@ -82,16 +85,31 @@ def fuzz(frames: int, seed: int = 0, progress=None) -> FuzzReport:
     arm = EmbeddedArm()
     # the fuzzer reads nothing back: without a listener the host side's receive queue would
     # keep every frame the rack sent (an in-process bus queues for recv() without bound)
-    arm.host_bus.add_listener(lambda m: None)
+    answers: list[bytes] = []
+    arm.host_bus.add_listener(lambda m: answers.append(bytes(m.data))
+                              if 0x581 <= m.arbitration_id <= 0x5FF else None)
     try:
         ids = [n.id for n in arm.nodes]
+        by_id = {n.id: n for n in arm.nodes}
         t0 = time.perf_counter()
         for k in range(frames):
             can_id, data = random_frame(rng, ids)
             msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
+            # an SDO request the drive refuses must leave its object store as it was
+            node = by_id.get(can_id - 0x600) if 0x601 <= can_id <= 0x67F else None
+            before = _store_state(node) if node is not None else None
+            answers.clear()
             start = time.perf_counter()
             try:
                 arm.host_bus.send(msg)
+                if before is not None:
+                    report.sdo_requests += 1
+                    if answers and answers[-1][:1] == b"\x80":
+                        report.sdo_refused += 1
+                        if _store_state(node) != before:
+                            report.errors.append(
+                                f"frame {k} {can_id:03X}#{data.hex().upper()}: refused "
+                                f"({answers[-1].hex().upper()}) but the object store changed")
                 arm.run_for(rng.choice((0.0, 0.0001, 0.0005, 0.001, 0.002)))
             except can.CanError:
                 arm.run_for(0.01)  # a full transmit queue: the bus drains, as on a real bus
@@ -111,6 +129,11 @@ def fuzz(frames: int, seed: int = 0, progress=None) -> FuzzReport:
         arm.close()
         rack_log.setLevel(level)
     return report
+
+
+def _store_state(node) -> dict:
+    """What a refused SDO request must not change: every value the drive holds."""
+    return {i: dict(subs) for i, subs in node.store.data_store.items()}
 
 
 def recovered_after_reset(arm: EmbeddedArm) -> list[str]:
