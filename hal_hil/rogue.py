@@ -2,14 +2,15 @@
 
 Two rules, pure logic (the master feeds them; no I/O here):
 
-* **Two nodes with one node id** (:class:`DuplicateWatch`). One node's heartbeats come one
-  producer period apart and change state only by NMT commands; two nodes sharing an id give
-  themselves away by (a) heartbeats closer together than half the period that disagree on the
-  NMT state, (b) five heartbeats within three periods even if they agree (one node's five take
-  four: two nodes beat about twice as often, whatever their phase), or (c) a
-  heartbeat in a state other than pre-operational after a boot-up and before the master has
-  commanded that node again (a node that booted is pre-operational until told otherwise, CiA
-  301 7.3.2.2.2), while a second node keeps its old state.
+* **Two nodes with one node id** (:class:`DuplicateWatch`). One node's NMT state changes only
+  by an NMT command (or a boot-up); two nodes sharing an id give themselves away by (a)
+  heartbeats that flip back, state A, then B, then A again, within 1.5 producer periods and with
+  no NMT command to that node meanwhile (two nodes interleave; one node does not return to a
+  state uncommanded), or (b) a heartbeat in a state other than pre-operational after a boot-up
+  and before the master has commanded that node again (a node that booted is pre-operational
+  until told otherwise, CiA 301 7.3.2.2.2), while a second node keeps its old state. Heartbeats
+  merely closer together than the period prove nothing: a node starved and catching up (hal-sim
+  in a slow guest) sends them 13 ms apart in the same state.
 * **Frames on the master's own COB-IDs** (:class:`ForeignWatch`): NMT (0x000), SYNC (0x080,
   unless the kernel's broadcast manager sends it and the master's socket sees it come back),
   the master's heartbeat, the drives' RPDOs and SDO requests. A socket does not receive its own
@@ -19,18 +20,17 @@ Two rules, pure logic (the master feeds them; no I/O here):
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 
 BOOT_UP, PRE_OPERATIONAL = 0x00, 0x7F
-BEATS, IN_PERIODS = 5, 3  # rule (b): this many heartbeats in fewer periods than this
+FLIP_WITHIN_PERIODS = 1.5  # rule (a): back to a state within this many periods (jitter)
 
 
 @dataclass
 class _Seen:
     t: float | None = None
     state: int | None = None
-    times: deque[float] = field(default_factory=lambda: deque(maxlen=BEATS))
+    before: tuple[float, int] | None = None  # the other state, when it was last heard
     booted_unanswered: bool = False  # boot-up seen, no NMT command to the node since
 
 
@@ -48,7 +48,7 @@ class DuplicateWatch:
         for n, seen in self.nodes.items():
             if node_id in (0, n):
                 seen.booted_unanswered = False
-                seen.state = None  # its next heartbeat may well say another state
+                seen.state = seen.before = None  # its next heartbeat may say another state
 
     def heartbeat(self, node_id: int, state: int, t: float) -> str | None:
         """``t``: the frame's receive time (its timestamp, not when it was handled: frames a
@@ -57,19 +57,20 @@ class DuplicateWatch:
         why = None
         if state == BOOT_UP:
             seen.booted_unanswered = True
+            seen.state = None
         elif seen.booted_unanswered and state != PRE_OPERATIONAL:
             why = (f"heartbeat state 0x{state:02X} after a boot-up with no NMT command since "
                    "(a node that booted is pre-operational)")
-        elif seen.t is not None and self.period_s > 0 and t - seen.t < self.period_s / 2 \
-                and seen.state not in (None, BOOT_UP) and state != seen.state:
-            why = (f"heartbeats {1000 * (t - seen.t):.0f} ms apart disagree (state "
+        elif seen.before is not None and seen.state is not None and self.period_s > 0 \
+                and state == seen.before[1] != seen.state \
+                and t - seen.before[0] <= FLIP_WITHIN_PERIODS * self.period_s:
+            why = (f"heartbeats flip back uncommanded within "
+                   f"{1000 * (t - seen.before[0]):.0f} ms (state 0x{state:02X}, then "
                    f"0x{seen.state:02X}, then 0x{state:02X})")
-        seen.times.append(t)
-        if why is None and self.period_s > 0 and len(seen.times) == BEATS \
-                and t - seen.times[0] < IN_PERIODS * self.period_s:
-            why = (f"{BEATS} heartbeats in {1000 * (t - seen.times[0]):.0f} ms, "
-                   f"{BEATS - 1} periods of {1000 * self.period_s:.0f} ms are one node's")
-        seen.t, seen.state = t, state
+        if state != BOOT_UP:
+            if seen.state is not None and state != seen.state:
+                seen.before = (seen.t, seen.state)  # the other state, last seen then
+            seen.t, seen.state = t, state
         if why is not None and node_id not in self.found:
             self.found[node_id] = f"two nodes answer as node {node_id}: {why}"
             return self.found[node_id]

@@ -34,18 +34,31 @@ def test_one_node_with_reboots_and_late_heartbeats_is_not_two():
     assert not feed(w, [(1.6, 0x05), (1.7, 0x05)])
 
 
-def test_disagreeing_heartbeats_closer_than_half_a_period_are_two_nodes():
+def test_heartbeats_that_flip_back_uncommanded_are_two_nodes():
     w = DuplicateWatch(0.1)
     (why,) = feed(w, [(0.0, 0x05), (0.1, 0x05), (0.15, 0x7F), (0.2, 0x05)])
-    assert why.startswith("two nodes answer as node 3: heartbeats 50 ms apart disagree")
+    assert why == ("two nodes answer as node 3: heartbeats flip back uncommanded within 100 ms "
+                   "(state 0x05, then 0x7F, then 0x05)")
+    w = DuplicateWatch(0.1)  # A's beat at 0.1 s lost: found at the next flip back
+    assert feed(w, [(0.0, 0x05), (0.06, 0x7F), (0.16, 0x7F), (0.2, 0x05), (0.26, 0x7F)])
 
 
-def test_agreeing_heartbeats_at_twice_the_rate_are_two_nodes():
+def test_a_commanded_state_change_is_no_flip():
     w = DuplicateWatch(0.1)
-    beats = sorted([(0.1 * i, 0x05) for i in range(3)] + [(0.1 * i + 0.03, 0x05)
-                                                           for i in range(3)])
-    (why,) = feed(w, beats)  # any phase: 30 ms and 70 ms gaps
-    assert "5 heartbeats in 200 ms, 4 periods of 100 ms are one node's" in why
+    assert not feed(w, [(0.0, 0x7F), (0.1, 0x7F)])
+    w.commanded(3)  # NMT start, then stop, then start again
+    assert not feed(w, [(0.12, 0x05)])
+    w.commanded(3)
+    assert not feed(w, [(0.14, 0x04)])
+    w.commanded(0)
+    assert not feed(w, [(0.16, 0x05)])
+
+
+def test_a_starved_node_catching_up_is_one_node():
+    """hal-sim in a slow guest, catching up, sent heartbeats 13 ms apart (measured by the soak
+    on vcan): same state, nothing to tell two nodes by."""
+    w = DuplicateWatch(0.1)
+    assert not feed(w, [(0.013 * i, 0x05) for i in range(20)])
 
 
 def test_an_operational_heartbeat_right_after_a_boot_up_is_a_second_node():
@@ -78,7 +91,7 @@ def test_a_second_node_with_a_drives_id_ends_the_move_naming_it(caplog):
         cancel()
         status = device.status()
         assert status["j3_boom"] & ERROR
-        assert device.stopped_by.startswith("two nodes answer as node 3: heartbeats")
+        assert device.stopped_by.startswith("two nodes answer as node 3: heartbeats flip back")
         assert "two nodes answer as node 3" in caplog.text
         rt.shutdown()  # node 3 is lost for good: its stop cannot be confirmed by the host
         robot.clock.sleep(0.3)
