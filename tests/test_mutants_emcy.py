@@ -63,6 +63,9 @@ def test_the_frame_is_code_register_and_five_bytes_of_info_padded():
     p.emit(0xFF10, 0, register_bits=0x91, info=b"\x01\x02\x03\x04\x05\x06\x07")
     assert sent == [(0x85, bytes([0x10, 0xFF, 0x91, 1, 2, 3, 4, 5]))]
     assert p.register == 0x91 and p.history == [0xFF10 | 0x0201 << 16]
+    p.emit(0x1000, 1, info=b"\x12")  # one byte of info: the low byte of 0x1003's high word
+    assert p.history[0] == 0x1000 | 0x0012 << 16
+    assert sent[-1][1] == bytes([0x00, 0x10, 0x91, 0x12, 0, 0, 0, 0])
 
 
 def test_history_keeps_the_newest_eight():
