@@ -66,6 +66,7 @@ from sim_bridge.soak import (  # noqa: E402
     rss_summary,
     sync_jitter,
 )
+from tests.vcan.guest import vcan0_up  # noqa: E402 (the vcan tier's one check)
 
 # the vcan tier's margins (tests/vcan/guest.py): a guest starved for a second is not a lost drive
 NODE_TIMEOUT_MS = 3000
@@ -89,16 +90,6 @@ def robot_yaml(folder: Path, sync_us: int) -> Path:
     p.write_text(text)
     (folder / "servo_drive.eds").write_text((ROOT / "configs" / "servo_drive.eds").read_text())
     return p
-
-
-def vcan0_up() -> bool:
-    try:
-        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
-        s.bind(("vcan0",))
-        s.close()
-        return True
-    except (OSError, AttributeError):
-        return False
 
 
 def vcan_packets() -> int:
