@@ -4,9 +4,10 @@ to a state a master can configure.
 
 Every SDO request the drive answers with an abort is checked to have left its object store as
 it was (a refused input changes no state). Frames are seeded (the same seed, the same frames)
-and weighted toward what a drive listens to: NMT, SYNC, its RPDOs, SDO requests (random, and well-formed ones to random objects) and
-heartbeats, with a share of other identifiers; lengths 0-8, random bytes. Virtual time moves
-0-2 ms between frames. ``bench/fuzz_rack.py`` runs a million; a test runs a few thousand.
+and weighted toward what a drive listens to: NMT, SYNC, its RPDOs, SDO requests (random, and
+well-formed ones to random objects) and heartbeats, with a share of other identifiers; lengths
+0-8, random bytes. Virtual time moves 0-2 ms between frames. ``bench/fuzz_rack.py`` runs a
+million; a test runs a few thousand.
 """
 
 from __future__ import annotations
