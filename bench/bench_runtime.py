@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import struct
 import time
 
@@ -232,7 +233,8 @@ def monitor_latency() -> dict:
             pr.run()
             watching[0] = False
             v_end = robot.clock.now()
-            start_sync = next(int(t.rsplit(" ", 1)[1]) for t in log if "started on SYNC" in t)
+            start_sync = next(int(m[1]) for t in log
+                              if (m := re.search(r"started on SYNC (\d+)", t)))
         wall = time.perf_counter() - w0
     cross = next(n for n in range(first, len(syncs) + 1) if syncs[n - 1][1] > limit)
     (t0, q0, _), (t1, q1, _) = syncs[cross - 2], syncs[cross - 1]
