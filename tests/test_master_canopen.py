@@ -34,6 +34,9 @@ class Session:
         self.network.connect(interface="virtual", channel=self.channel)
         self.master = canopen.BaseNode402(NODE_ID, str(DEFAULT_EDS))
         self.network.add_node(self.master)
+        # wall clock on a shared 2-core machine: the drive's thread can be starved for longer
+        # than canopen's 0.3 s default (a CI run failed so); an answer still has to come
+        self.master.sdo.RESPONSE_TIMEOUT = 2.0
         self.master.nmt.send_command(0x81)  # reset node; a careful master waits for boot-up
         self.master.nmt.wait_for_bootup(2.0)
 
