@@ -35,8 +35,13 @@ class Session:
         self.master = canopen.BaseNode402(NODE_ID, str(DEFAULT_EDS))
         self.network.add_node(self.master)
         # wall clock on a shared 2-core machine: the drive's thread can be starved for longer
-        # than canopen's 0.3 s default (a CI run failed so); an answer still has to come
+        # than canopen's defaults (a CI run failed so, and runs beside a second CI run failed
+        # 3 of 3); answers and states still have to come, and each command is still sent once
         self.master.sdo.RESPONSE_TIMEOUT = 2.0
+        self.master.TIMEOUT_SWITCH_STATE_SINGLE = 2.0  # (canopen: 0.4 s, 0.8 s, 0.5 s, 0.2 s)
+        self.master.TIMEOUT_SWITCH_STATE_FINAL = 4.0
+        self.master.TIMEOUT_SWITCH_OP_MODE = 2.0
+        self.master.TIMEOUT_CHECK_TPDO = 1.0
         self.master.nmt.send_command(0x81)  # reset node; a careful master waits for boot-up
         self.master.nmt.wait_for_bootup(2.0)
 
