@@ -52,8 +52,6 @@ def _plausible(text: str, msg: can.Message) -> bool:
     """What python-can accepts but candump never writes."""
     if text[:1] != "(" and text.lstrip()[:1] != "(":
         return False
-    if not msg.is_extended_id and not msg.is_error_frame and msg.arbitration_id > 0x7FF:
-        return False  # three hex digits past 7FF: no 11-bit identifier
     if msg.is_error_frame or msg.is_remote_frame:
         return True
     n = len(msg.data)
@@ -92,11 +90,11 @@ def iter_log(lines: Iterable[str], on_frame: Callable[[can.Message, int], Iterab
             while not text.strip():  # the reader skips blank lines
                 text = next(seen)
                 number += 1
-        if msg is not None:
+        # (three hex digits past 7FF: python-can reads a standard frame no 11-bit id can be)
+        if msg is not None and (msg.arbitration_id <= 0x7FF or msg.is_extended_id
+                                or msg.is_error_frame):
             n = msg.dlc
-            if (text[0] == "(" and len(msg.data) == n and n <= 8
-                    and (msg.arbitration_id <= 0x7FF or msg.is_extended_id)) \
-                    or _plausible(text, msg):
+            if (text[0] == "(" and len(msg.data) == n and n <= 8) or _plausible(text, msg):
                 yield from on_frame(msg, number)
                 continue
         yield from on_bad(BadLine(number, text.rstrip("\r\n")))

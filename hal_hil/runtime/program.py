@@ -51,6 +51,15 @@ class Running:
     then_at: dict[int, float] = field(default_factory=dict)  # via -> clock time its THEN ran
     started_at: float | None = None  # clock time of the start SYNC
 
+    @property
+    def host_timed(self) -> bool:
+        """A joint in a standard mode (CSP): the host times the THEN points on its own clock;
+        else (segment mode) the drives report them."""
+        return any(d.mode > 0 for d in self.device.drivers)
+
+    def status_line(self) -> str:
+        return ", ".join(f"{n} {status_text(b)}" for n, b in self.device.status().items())
+
 
 class ProgramRuntime:
     """Runs one :class:`Code` on a running :class:`MotionRuntime`; ``run`` returns when the
@@ -233,8 +242,8 @@ class ProgramRuntime:
             if k == r.device.start_sync:
                 r.started_at = self.clock.now()
                 self.posted.append(("started", r))
-            if any(d.mode > 0 for d in r.device.drivers):  # a standard mode: the host times
-                self._then_points(r, k)                    # it (segment mode: on feedback)
+            if r.host_timed:  # (segment mode: on feedback)
+                self._then_points(r, k)
             self._overdue(r)
             dev = r.device
             if not r.terminating and dev.finished:
@@ -273,7 +282,7 @@ class ProgramRuntime:
         a monitor that fires stops its group before the next SYNC goes out."""
         self._checked = k
         for r in list(self.running):
-            if all(d.mode < 0 for d in r.device.drivers):  # the drives report THEN points
+            if not r.host_timed:  # the drives report the THEN points
                 self._then_points(r, k)
         with self._lock:
             self.monitors.check(self.now(), self)
@@ -281,8 +290,7 @@ class ProgramRuntime:
     def _then_points(self, r: Running, k: int) -> None:
         if r.terminating:
             return
-        csp = [d for d in r.device.drivers if d.mode > 0]  # a standard mode: the host times it
-        if csp:  # the host's own time of each via
+        if r.host_timed:  # the host's own time of each via
             t = (k - r.device.start_sync) * self.period_s
             reached = [i for i, tv in enumerate(r.via_times) if t >= tv - 1e-9]
         else:  # the THEN tag the drives report for this move (tags are via numbers, 1-based)
@@ -345,13 +353,11 @@ class ProgramRuntime:
                     self.sched.sprout(self.code.labels[w.spec.conclusion], mother)
             elif kind == "started":
                 r = item[1]
-                st = ", ".join(f"{n} {status_text(b)}" for n, b in r.device.status().items())
                 self._note("move", f"MOVE {r.group} started on SYNC {r.device.start_sync}: "
-                           f"{st}", at=r.started_at)
+                           f"{r.status_line()}", at=r.started_at)
             elif kind == "ended":
                 r = item[1]
-                st = ", ".join(f"{n} {status_text(b)}" for n, b in r.device.status().items())
-                self._note("move", f"MOVE {r.group} ended: {st}"
+                self._note("move", f"MOVE {r.group} ended: {r.status_line()}"
                            + (f" ({r.device.stopped_by})" if r.device.stopped_by else ""))
             elif kind == "device":  # terminated: its final status is what the run reports
                 self._account(item[1])
