@@ -59,7 +59,6 @@ class Case:
     robot: EmbeddedRobot
     rt: MotionRuntime
     rng: random.Random
-    mode: str
     notes: dict = field(default_factory=dict)  # what the injection counted (frames dropped)
     host_dead: bool = False
     others: list = field(default_factory=list)  # bus connections the injection opened
@@ -67,6 +66,19 @@ class Case:
     @property
     def wire(self):
         return self.robot.arm.wire
+
+    def loss(self, p: float) -> Callable[[], bool]:
+        """A seeded coin that comes up "lost" with probability ``p``, counting the losses in
+        ``notes["dropped"]``."""
+        self.notes["dropped"] = 0
+
+        def lost() -> bool:
+            if self.rng.random() < p:
+                self.notes["dropped"] += 1
+                return True
+            return False
+
+        return lost
 
     def node(self, node_id: int):
         return self.robot.arm.nodes[node_id - 1]
@@ -100,14 +112,11 @@ class Fault:
 def drop_at_host(p: float) -> Callable[[Case], None]:
     def inject(case: Case) -> None:
         bus = case.robot.arm.host_bus
-        deliver = bus._deliver
-        case.notes["dropped"] = 0
+        deliver, lost = bus._deliver, case.loss(p)
 
         def lossy(msg: can.Message) -> None:
-            if case.rng.random() < p:
-                case.notes["dropped"] += 1
-                return
-            deliver(msg)
+            if not lost():
+                deliver(msg)
 
         bus._deliver = lossy
     return inject
@@ -120,14 +129,7 @@ def drop_at_drive(node_id: int, p: float) -> Callable[[Case], None]:
         node = case.node(node_id)
         on_frame, sync_received, sync_pdos = (node.on_frame, node.sync_received,
                                               node.transmit_sync_pdos)
-        case.notes["dropped"] = 0
-        lost_sync = [False]
-
-        def lost() -> bool:
-            if case.rng.random() < p:
-                case.notes["dropped"] += 1
-                return True
-            return False
+        lost, lost_sync = case.loss(p), [False]
 
         def lossy(can_id: int, data: bytes, is_remote: bool = False) -> None:
             if not lost():
@@ -375,7 +377,7 @@ def _run(robot: EmbeddedRobot, fault: Fault, mode: str, seed: int) -> Outcome:
     rt = MotionRuntime.running(robot.master)
     go, mask = _go(fault, rt.positions())
     device = rt.start_move(rt.prepare_move(go), mask)
-    case = Case(robot, rt, random.Random(seed), mode)
+    case = Case(robot, rt, random.Random(seed))
     samples: list[_Sample] = []
     emcy: dict[int, list[str]] = {n.id: [] for n in arm.nodes}
 
