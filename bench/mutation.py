@@ -71,6 +71,8 @@ def scratch_copy(work: Path) -> None:
         dst = work / f
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / f, dst)
+    # the ordering plugin is imported by name from the directory pytest runs in
+    shutil.copy2(ROOT / "bench" / "mutation_fast_first.py", work / "mutation_fast_first.py")
 
 
 def configure(work: Path, target: dict, only: list[str]) -> None:
@@ -79,9 +81,11 @@ def configure(work: Path, target: dict, only: list[str]) -> None:
     lines = ["", "[tool.mutmut]",
              f"source_paths = {json.dumps(target['source'])}",
              f"only_mutate = {json.dumps(only or target.get('only', []))}",
-             'also_copy = ["hal_hil/", "sim_bridge/", "firmware_model/", "configs/", "tools/"]',
+             'also_copy = ["hal_hil/", "sim_bridge/", "firmware_model/", "configs/", "tools/", '
+             '"mutation_fast_first.py"]',
              f"pytest_add_cli_args_test_selection = {json.dumps(tests)}",
-             'pytest_add_cli_args = ["-p", "no:cacheprovider", "-x", "-q", "-m", '
+             'pytest_add_cli_args = ["-p", "no:cacheprovider", "-p", "mutation_fast_first", "-x", '
+             '"-q", "-m", '
              '"not vcan and not realtime", "--deselect", '
              '"tests/test_plain_drive.py::test_hal_sim_serves_the_plain_arm"]']
     with open(work / "pyproject.toml", "a") as f:

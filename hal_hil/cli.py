@@ -46,6 +46,7 @@ from hal_hil.run.recorder import Recorder
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.program import ProgramRuntime
+from hal_hil.socket_buffer import deepen_receive_buffer
 from hal_hil.trajectory import TrajectoryError
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -164,6 +165,7 @@ def _main(args: argparse.Namespace, cfg, interface: str, code: Code) -> int:
             bus, clock = embedded.arm.host_bus, embedded.clock
         else:
             bus = can.Bus(interface=interface, channel=cfg.channel, bitrate=cfg.bitrate)
+            deepen_receive_buffer(bus)  # a stalled host must not lose TPDOs in the kernel
             clock = WallClock()
             capture = CandumpWriter(log_path, cfg.channel)
     except (can.CanError, OSError, ValueError, ImportError) as exc:

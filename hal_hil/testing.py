@@ -33,6 +33,7 @@ import pytest
 
 from hal_hil.cia402 import State
 from hal_hil.decode import Decoder, Event, decode_file, decode_frames
+from hal_hil.socket_buffer import deepen_receive_buffer
 
 Frame = tuple[float, int, bytes]  # (timestamp, COB-ID, data)
 _MASTER_FUNCTIONS = {0x0, 0x1, 0x4, 0x6, 0x8, 0xA, 0xC}  # NMT, SYNC, RPDO1-4, SDO request
@@ -409,6 +410,7 @@ def hal_hil_bus(request: pytest.FixtureRequest) -> can.BusABC:
     if not interface or not channel:
         pytest.skip("no --hal-hil-interface/--hal-hil-channel given")
     bus = can.Bus(interface=interface, channel=channel)
+    deepen_receive_buffer(bus)  # a test process that stalls must not lose frames
     yield bus
     bus.shutdown()
 

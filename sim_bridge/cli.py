@@ -28,6 +28,7 @@ import can
 from hal_hil.candump import CandumpWriter
 from hal_hil.cli_args import ArgumentParser
 from hal_hil.run import job as run_job
+from hal_hil.socket_buffer import deepen_receive_buffer
 from sim_bridge.config import ConfigError, load_rack_config
 from sim_bridge.inproc_bus import InProcessBus
 from sim_bridge.rack import Rack
@@ -59,30 +60,6 @@ TICKS_BETWEEN_RECEIVES = 2
 # timers 10 ms coarse, frames still served at once), not every servo period: each wake is
 # system calls, and under User-Mode Linux a wake a millisecond cost an idle hal-sim 35 % CPU
 FREE_RUN_WAKE_US = 10_000
-RECEIVE_BUFFER_BYTES = 8 << 20  # about 10 s of a saturated 1 Mbit/s bus, in kernel buffers
-
-
-def _deepen_receive_buffer(bus: can.BusABC) -> None:
-    """A rack starved of CPU (one guest CPU for drives, host and candump) falls behind and
-    catches up by skipping servo ticks, but the frames that came meanwhile wait in the
-    socket's kernel buffer; with the default (about 200 frames) a stall of a few hundred ms
-    overflows it and the kernel drops frames: a controlword lost is a drive that never stops.
-    So the rack's socket gets a deep buffer (SO_RCVBUFFORCE with CAP_NET_ADMIN, else as deep
-    as net.core.rmem_max allows)."""
-    sock = getattr(bus, "socket", None)
-    if sock is None or not hasattr(sock, "setsockopt"):
-        return
-    import socket
-
-    for option in (getattr(socket, "SO_RCVBUFFORCE", 33), socket.SO_RCVBUF):
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
-            break
-        except OSError:
-            continue
-    log.debug("receive buffer %d bytes", sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
-
-
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
@@ -102,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     wire = bus.wire if isinstance(bus, InProcessBus) else None
-    _deepen_receive_buffer(bus)
+    deepen_receive_buffer(bus)
     t0 = time.monotonic()
 
     def wall_us() -> int:
