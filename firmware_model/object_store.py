@@ -211,7 +211,6 @@ class DriveSdoServer(SdoServer):
         self._block_crc = bool(command & 0x04)
         self._buffer = bytearray()
         self._seq = 0
-        self._last_seq_bytes = 0
         response = bytearray(8)
         struct.pack_into("<BHBB", response, 0, 0xA4, index, subindex, self.BLKSIZE)
         self.send_response(response)
@@ -243,6 +242,9 @@ class DriveSdoServer(SdoServer):
         unused = (data[0] >> 2) & 0x7
         if unused:
             del self._buffer[-unused:]
+        if len(self._buffer) > MAX_TRANSFER:  # (the segments may carry 7 bytes of padding)
+            self.abort(ABORT_OUT_OF_MEMORY)
+            return
         if self._block_crc:
             crc = CrcXmodem()
             crc.process(bytes(self._buffer))

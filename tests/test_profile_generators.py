@@ -1,0 +1,191 @@
+"""The drive's motion generators (firmware_model/profile.py) tested directly against the
+trapezoid they promise: exact first steps, limits never exceeded, braking at exactly the
+deceleration, arrival with no overshoot, mirror symmetry, and the stop ramp's exact stopping
+point (a mutation run found most of profile_step reachable only through whole-drive tests
+that could not tell a wrong ramp from a right one)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from firmware_model.profile import Demand, profile_step, ramp_to_standstill
+
+DT = 0.001
+V_MAX, ACCEL, DECEL = 0.4, 0.5, 0.8  # all below 1: a limit taken as 1 shows
+
+
+def run(d: Demand, target: float, v_max=V_MAX, accel=ACCEL, decel=DECEL, limit=20_000):
+    """Steps until arrival: the list of (position, velocity, acceleration) after each."""
+    out = []
+    for _ in range(limit):
+        done = profile_step(d, target, v_max, accel, decel, DT)
+        out.append((d.position, d.velocity, d.acceleration))
+        if done:
+            return out
+    raise AssertionError("never arrived")
+
+
+def test_the_first_step_from_rest_accelerates_at_accel_exactly():
+    d = Demand(0.0)
+    assert profile_step(d, 1.0, V_MAX, ACCEL, DECEL, DT) is False
+    assert d.acceleration == ACCEL
+    assert d.velocity == pytest.approx(ACCEL * DT, rel=1e-12)
+    assert d.position == pytest.approx(0.5 * ACCEL * DT * DT, rel=1e-12)
+
+
+def test_a_move_from_rest_is_the_trapezoid():
+    dist = 1.0
+    steps = run(Demand(0.0), dist)
+    t_total = dist / V_MAX + V_MAX / (2 * ACCEL) + V_MAX / (2 * DECEL)
+    assert len(steps) * DT == pytest.approx(t_total, abs=3 * DT)
+    assert steps[-1] == (dist, 0.0, 0.0)
+    positions = [p for p, _, _ in steps]
+    assert all(b >= a for a, b in zip(positions, positions[1:]))  # monotonic: no overshoot
+    assert max(positions) <= dist
+    velocities = [v for _, v, _ in steps]
+    assert max(velocities) == pytest.approx(V_MAX, rel=1e-12)
+    assert all(v <= V_MAX * (1 + 1e-12) for v in velocities)
+    n_acc = round(V_MAX / ACCEL / DT)
+    assert all(a == ACCEL for _, _, a in steps[: n_acc - 1])
+    cruise = [a for _, v, a in steps if v == pytest.approx(V_MAX, rel=1e-12)]
+    assert len(cruise) > 1000 and all(abs(a) < 1e-6 for a in cruise[1:])
+    n_dec = round(V_MAX / DECEL / DT)
+    braking = [a for _, _, a in steps[-n_dec + 2:-3]]
+    assert braking and all(a == pytest.approx(-DECEL, rel=1e-6) for a in braking), braking[:5]
+    # the analytic trapezoid, within what one step of timing can move it
+    t1, t3 = V_MAX / ACCEL, t_total - V_MAX / DECEL
+    for k in range(0, len(steps), 97):
+        t = (k + 1) * DT
+        if t < t1:
+            ref = 0.5 * ACCEL * t * t
+        elif t < t3:
+            ref = 0.5 * ACCEL * t1 * t1 + V_MAX * (t - t1)
+        else:
+            ref = dist - 0.5 * DECEL * max(t_total - t, 0.0) ** 2
+        assert steps[k][0] == pytest.approx(ref, abs=3 * V_MAX * DT), (k, t)
+
+
+def test_a_move_in_the_negative_direction_is_the_mirror_image():
+    up = run(Demand(0.25), 1.25)
+    down = run(Demand(-0.25), -1.25)
+    assert len(up) == len(down)
+    for (p, v, a), (q, w, b) in zip(up, down):
+        assert q == pytest.approx(-p, abs=1e-12) and w == pytest.approx(-v, abs=1e-12)
+        assert b == pytest.approx(-a, abs=1e-9)
+
+
+def test_moving_away_from_the_target_brakes_at_decel_first():
+    d = Demand(0.0, velocity=-0.3)
+    profile_step(d, 1.0, V_MAX, ACCEL, DECEL, DT)
+    assert d.acceleration == DECEL  # not ACCEL: braking is the deceleration's job
+    assert d.velocity == pytest.approx(-0.3 + DECEL * DT, rel=1e-12)
+    steps = run(d, 1.0)
+    assert min(p for p, _, _ in steps) == pytest.approx(-0.3 ** 2 / (2 * DECEL), abs=1e-3)
+    assert steps[-1] == (1.0, 0.0, 0.0)
+
+
+def test_at_the_target_but_moving_it_brakes_and_comes_back():
+    d = Demand(0.5, velocity=0.2)
+    profile_step(d, 0.5, V_MAX, ACCEL, DECEL, DT)
+    assert d.acceleration == -DECEL and d.velocity == pytest.approx(0.2 - DECEL * DT)
+    steps = run(d, 0.5)
+    assert max(p for p, _, _ in steps) == pytest.approx(0.5 + 0.2 ** 2 / (2 * DECEL), abs=1e-3)
+    assert steps[-1] == (0.5, 0.0, 0.0)
+    negative = Demand(0.5, velocity=-0.2)
+    profile_step(negative, 0.5, V_MAX, ACCEL, DECEL, DT)
+    assert negative.acceleration == DECEL
+
+
+def test_at_rest_on_the_target_it_has_arrived():
+    d = Demand(0.7, velocity=0.0, acceleration=0.3)
+    assert profile_step(d, 0.7, V_MAX, ACCEL, DECEL, DT) is True
+    assert (d.position, d.velocity, d.acceleration) == (0.7, 0.0, 0.0)
+    d = Demand(0.7 + 5e-13, velocity=5e-13, acceleration=0.3)
+    assert profile_step(d, 0.7, V_MAX, ACCEL, DECEL, DT) is True
+    assert (d.position, d.velocity, d.acceleration) == (0.7, 0.0, 0.0)
+
+
+def test_faster_than_v_max_toward_a_far_target_it_is_held_to_v_max():
+    d = Demand(0.0, velocity=0.6)
+    profile_step(d, 100.0, V_MAX, ACCEL, DECEL, DT)
+    assert d.velocity == V_MAX
+    assert d.acceleration == pytest.approx((V_MAX - 0.6) / DT)
+
+
+def test_never_faster_than_what_can_still_stop_in_the_distance_left():
+    """A high acceleration with a low deceleration: without the stopping-speed bound every
+    step would overshoot."""
+    steps = run(Demand(0.0), 0.01, v_max=10.0, accel=100.0, decel=1.0)
+    for p, v, _ in steps[:-1]:  # after each step, it can still stop in the distance left
+        assert v * v / (2 * 1.0) <= 0.01 - p + 1e-15
+    assert max(p for p, _, _ in steps) <= 0.01
+    assert steps[-1] == (0.01, 0.0, 0.0)
+
+
+def test_degenerate_limits_are_taken_as_tiny_not_as_one():
+    d = Demand(0.0)
+    profile_step(d, 1.0, 0.0, ACCEL, DECEL, DT)
+    assert 0.0 < d.velocity <= 1e-12
+    d = Demand(0.0)
+    profile_step(d, 1.0, V_MAX, 0.0, DECEL, DT)
+    assert 0.0 < d.velocity < 1e-12 * DT * 2
+
+
+@settings(max_examples=60, deadline=None)
+@given(p0=st.floats(-2, 2), target=st.floats(-2, 2), v0=st.floats(-0.5, 0.5),
+       v_max=st.floats(0.05, 2.0), accel=st.floats(0.1, 5.0), decel=st.floats(0.1, 5.0))
+def test_any_move_arrives_exactly_within_its_limits(p0, target, v0, v_max, accel, decel):
+    d = Demand(p0, velocity=v0)
+    steps = run(d, target, v_max, accel, decel, limit=200_000)
+    assert steps[-1] == (target, 0.0, 0.0)
+    for _, v, _ in steps:
+        assert abs(v) <= max(v_max, abs(v0)) * (1 + 1e-9)
+    # once moving toward the target at or below v_max, it never passes it by more than a step
+    lo, hi = min(p0, target), max(p0, target)
+    overshoot = v0 * v0 / (2 * decel) + 2 * max(v_max, abs(v0)) * DT
+    assert all(lo - overshoot <= p <= hi + overshoot for p, _, _ in steps)
+
+
+# ---- the stop ramp ----------------------------------------------------------------------------
+def test_a_ramp_step_decelerates_exactly():
+    d = Demand(1.0, velocity=0.5)
+    assert ramp_to_standstill(d, 2.0, DT) is False
+    assert d.acceleration == -2.0
+    assert d.velocity == pytest.approx(0.5 - 2.0 * DT, rel=1e-12)
+    assert d.position == pytest.approx(1.0 + 0.5 * DT - 0.5 * 2.0 * DT * DT, rel=1e-12)
+    d = Demand(1.0, velocity=-0.5)
+    ramp_to_standstill(d, 2.0, DT)
+    assert d.acceleration == 2.0 and d.velocity == pytest.approx(-0.5 + 2.0 * DT)
+
+
+def test_a_ramp_ends_at_the_exact_stopping_point():
+    d = Demand(0.0, velocity=0.3)
+    n = 0
+    while not ramp_to_standstill(d, 1.5, DT):
+        n += 1
+    assert n == math.floor(0.3 / (1.5 * DT) - 1e-9)
+    assert d.position == pytest.approx(0.3 ** 2 / (2 * 1.5), abs=1e-12)
+    assert (d.velocity, d.acceleration) == (0.0, 0.0)
+    # the step that stops inside itself lands at the stopping point of its own velocity
+    d = Demand(2.0, velocity=-0.001, acceleration=-1.0)
+    assert ramp_to_standstill(d, 1.5, DT) is True
+    assert d.position == pytest.approx(2.0 - 0.001 ** 2 / 3.0, abs=1e-15)
+    assert (d.velocity, d.acceleration) == (0.0, 0.0)
+    d = Demand(2.0, velocity=1.5 * DT)  # exactly one step's worth: stops in this step
+    assert ramp_to_standstill(d, 1.5, DT) is True
+    assert d.position == pytest.approx(2.0 + (1.5 * DT) ** 2 / 3.0, abs=1e-15)
+
+
+def test_standing_still_or_no_deceleration_stops_at_once():
+    d = Demand(3.0, velocity=0.0, acceleration=0.7)
+    assert ramp_to_standstill(d, 1.0, DT) is True
+    assert (d.position, d.velocity, d.acceleration) == (3.0, 0.0, 0.0)
+    d = Demand(3.0, velocity=0.4, acceleration=0.7)
+    assert ramp_to_standstill(d, 0.0, DT) is True
+    assert (d.position, d.velocity, d.acceleration) == (3.0, 0.0, 0.0)
+    d = Demand(3.0, velocity=0.4, acceleration=0.7)
+    assert ramp_to_standstill(d, -1.0, DT) is True and d.velocity == 0.0
