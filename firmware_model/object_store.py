@@ -283,9 +283,9 @@ class ObjectStore(canopen.LocalNode):
         # heartbeat itself in virtual time, so drop that callback.
         self._write_callbacks.clear()
         self.sdo = DriveSdoServer(0x600 + node_id, 0x580 + node_id, self, send)
-        self._handlers: dict[tuple[int, int | None], Handler] = {}
+        self._handlers: dict[int, Handler] = {}  # per object: it gets the sub-index
         self._getters: dict[tuple[int, int], Getter] = {}
-        self._config: list[tuple[int, int | None]] = []
+        self._config: list[int] = []
         self.stored: dict[tuple[int, int], Any] = {}  # the drive's non-volatile parameters
         self.add_read_callback(self._on_read)
         self.add_write_callback(self._on_write)
@@ -295,14 +295,13 @@ class ObjectStore(canopen.LocalNode):
         """The object's value is ``getter()`` whenever it is read (SDO upload or TPDO)."""
         self._getters[(index, subindex)] = getter
 
-    def on_write(self, index: int, handler: Handler, subindex: int | None = None,
-                 config: bool = True) -> None:
+    def on_write(self, index: int, handler: Handler, config: bool = True) -> None:
         """Call ``handler(subindex, value)`` before a write is stored; it may raise
         ``SdoAbortedError`` to refuse it. ``config`` handlers are replayed after a reset with the
         restored values, so they must be idempotent; command objects pass ``config=False``."""
-        self._handlers[(index, subindex)] = handler
+        self._handlers[index] = handler
         if config:
-            self._config.append((index, subindex))
+            self._config.append(index)
 
     def getter(self, index: int, subindex: int) -> Getter:
         """A fast reader of the object's current value (for PDO packing)."""
@@ -364,7 +363,7 @@ class ObjectStore(canopen.LocalNode):
                 raise SdoAbortedError(ABORT_VALUE_TOO_LOW)
             if od.max is not None and value > od.max:
                 raise SdoAbortedError(ABORT_VALUE_TOO_HIGH)
-        handler = self._handlers.get((index, subindex)) or self._handlers.get((index, None))
+        handler = self._handlers.get(index)
         if handler is not None:
             handler(subindex, value)
 
@@ -386,14 +385,13 @@ class ObjectStore(canopen.LocalNode):
 
     def replay_config(self, communication_only: bool = False) -> None:
         """Feed every configuration handler its object's present value."""
-        for index, subindex in self._config:
+        for index in self._config:
             if communication_only and not 0x1000 <= index <= 0x1FFF:
                 continue
             obj = self.object_dictionary[index]
-            subs = [subindex] if subindex is not None else (
-                [0] if isinstance(obj, ODVariable) else [s for s in obj.subindices])
+            subs = [0] if isinstance(obj, ODVariable) else list(obj.subindices)
             for s in subs:
                 try:
-                    self._handlers[(index, subindex)](s, self.value(index, s))
+                    self._handlers[index](s, self.value(index, s))
                 except SdoAbortedError as exc:  # a restored value the drive cannot take now
                     logger.warning("restoring 0x%04X:%02X refused: %s", index, s, exc)

@@ -6,6 +6,7 @@ that could not tell a wrong ramp from a right one)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -44,7 +45,7 @@ def test_a_move_from_rest_is_the_trapezoid():
     assert len(steps) * DT == pytest.approx(t_total, abs=3 * DT)
     assert steps[-1] == (dist, 0.0, 0.0)
     positions = [p for p, _, _ in steps]
-    assert all(b >= a for a, b in zip(positions, positions[1:]))  # monotonic: no overshoot
+    assert all(b >= a for a, b in itertools.pairwise(positions))  # monotonic: no overshoot
     assert max(positions) <= dist
     velocities = [v for _, v, _ in steps]
     assert max(velocities) == pytest.approx(V_MAX, rel=1e-12)
@@ -73,7 +74,7 @@ def test_a_move_in_the_negative_direction_is_the_mirror_image():
     up = run(Demand(0.25), 1.25)
     down = run(Demand(-0.25), -1.25)
     assert len(up) == len(down)
-    for (p, v, a), (q, w, b) in zip(up, down):
+    for (p, v, a), (q, w, b) in zip(up, down, strict=True):
         assert q == pytest.approx(-p, abs=1e-12) and w == pytest.approx(-v, abs=1e-12)
         assert b == pytest.approx(-a, abs=1e-9)
 
