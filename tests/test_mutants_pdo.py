@@ -140,3 +140,85 @@ def test_a_tpdo_switched_from_sync_to_events_then_sends_on_change(rig):
     rig.master.sdo[0x6040].raw = 0x06
     rig.run(0.01)
     assert len(sent(rig, TPDO1, k)) >= 1
+
+
+def test_transmission_types_as_cia_301_allows_them(rig):
+    sdo = rig.master.sdo
+    sdo[0x1800][1].raw = DISABLED | TPDO1
+    sdo[0x1400][1].raw = DISABLED | RPDO1
+    for comm in (0x1400, 0x1800):
+        for ok in (0, 1, 240, 254, 255):
+            sdo[comm][2].raw = ok
+            assert sdo[comm][2].raw == ok
+        for bad in (241, 251, 253):
+            assert rig.abort_code(comm, 2, bad) == 0x06090030, (hex(comm), bad)
+    assert rig.abort_code(0x1800, 2, 252) == 0x06090030  # RTR-only: this drive has no RTR
+
+
+def test_eight_mapping_entries_are_allowed_nine_are_not(rig):
+    sdo = rig.master.sdo
+    sdo[0x1400][1].raw = DISABLED | RPDO1
+    sdo[0x1600][0].raw = 0
+    for i in range(1, 9):
+        sdo[0x1600][i].raw = 0x00050008  # dummy UNSIGNED8: 8 x 8 bits = 64
+    sdo[0x1600][0].raw = 8
+    assert sdo[0x1600][0].raw == 8
+    sdo[0x1600][0].raw = 0
+    assert rig.abort_code(0x1600, 0, 9) == 0x06090031
+
+
+def test_writing_the_same_cob_id_to_a_valid_pdo_is_allowed(rig):
+    sdo = rig.master.sdo
+    sdo[0x1800][1].raw = TPDO1  # valid, the same id: no change, no refusal
+    sdo[0x1400][1].raw = RPDO1
+    assert rig.abort_code(0x1800, 1, TPDO1 + 1) == 0x06090030  # another id while valid
+
+
+def test_a_tpdo_of_type_240_goes_every_240th_sync_and_one_of_254_on_change(rig):
+    remap(rig, 0x1800, 0x1A00, [0x60410010], trans_type=240)
+    remap(rig, 0x1801, 0x1A01, [0x60410010], trans_type=254)
+    operational(rig)
+    k = len(rig.link.frames)
+    for _ in range(480):
+        rig.link.sync()
+    assert len(sent(rig, TPDO1, k)) == 2
+    k = len(rig.link.frames)
+    rig.master.sdo[0x6040].raw = 0x06
+    rig.run(ticks=2)
+    assert len(sent(rig, TPDO2, k)) == 1
+
+
+def test_a_recompilation_keeps_each_tpdos_inhibit_time(rig):
+    remap(rig, 0x1800, 0x1A00, [0x60410010], trans_type=255, inhibit=1000)  # 100 ms
+    remap(rig, 0x1801, 0x1A01, [0x60410010], trans_type=255, inhibit=1000)
+    operational(rig)
+    rig.run(0.2)
+    rig.master.sdo[0x6040].raw = 0x06  # both go now
+    rig.run(ticks=2)
+    sdo = rig.master.sdo
+    sdo[0x1803][1].raw = DISABLED | 0x480 + NODE_ID  # another PDO's change: all recompile
+    sdo[0x1803][1].raw = 0x480 + NODE_ID
+    k = len(rig.link.frames)
+    rig.master.sdo[0x6040].raw = 0x07  # within both inhibit times: neither goes yet
+    rig.run(0.05)
+    assert (len(sent(rig, TPDO1, k)), len(sent(rig, TPDO2, k))) == (0, 0)
+    rig.run(0.06)
+    assert (len(sent(rig, TPDO1, k)), len(sent(rig, TPDO2, k))) == (1, 1)
+
+
+def test_leaving_operational_drops_latched_rpdos_and_restarts_the_sync_count(rig):
+    remap(rig, 0x1400, 0x1600, [0x60810020], trans_type=1)
+    remap(rig, 0x1800, 0x1A00, [0x60410010], trans_type=2)
+    operational(rig)
+    before = rig.master.sdo[0x6081].raw
+    k = len(rig.link.frames)
+    rig.link.sync()  # TPDO1's count: 1 of 2
+    rig.link.deliver(RPDO1, struct.pack("<I", 5150))  # latched for the next SYNC...
+    rig.link.deliver(0x000, bytes([0x80, NODE_ID]))  # ...but the node leaves Operational
+    operational(rig)
+    rig.link.sync()  # count 1 of 2 again: not sent; the dropped RPDO is not applied
+    assert sent(rig, TPDO1, k) == []
+    assert rig.master.sdo[0x6081].raw == before
+    assert sent(rig, EMCY, k) == []
+    rig.link.sync()
+    assert len(sent(rig, TPDO1, k)) == 1
