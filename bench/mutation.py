@@ -11,8 +11,13 @@ so are the tests that run against the wall clock or hal-sim's command line (mutm
 the standard streams: hal-sim's logging then writes to a closed file).
 
 Run:  python bench/mutation.py [--target firmware|host] [--only firmware_model/brake.py]
-          [--children 2] [--work /tmp/hal-hil-mutation] [--survivors FILE]
-Takes about a minute per 40 mutants per child on this machine (firmware_model: ~2,500).
+          [--children 2] [--work /tmp/hal-hil-mutation] [--survivors FILE] [--again]
+``--again`` reuses the work directory of an earlier run: the tracked files are copied over it
+and mutmut re-tests only what changed (functions whose code changed; survivors of functions
+that new or edited tests now reach), so killing survivors costs minutes, not the whole run.
+The selection of test files lives in ``mutation_selection.json`` beside the ordering plugin
+(not in mutmut's configuration), so a new test file does not make mutmut start over.
+Takes about a minute per 15 mutants per child on this machine (firmware_model: ~2,600).
 """
 
 from __future__ import annotations
@@ -35,7 +40,8 @@ TARGETS = {
                   "tests/test_node_services.py", "tests/test_segments.py", "tests/test_eds.py",
                   "tests/test_edge_cases.py", "tests/test_swing_time.py",
                   "tests/test_sdo_server_robustness.py", "tests/test_plain_drive.py",
-                  "tests/test_rack.py", "tests/test_mutants_*.py"],
+                  "tests/test_rack.py", "tests/test_servo_law.py",
+                  "tests/test_profile_generators.py", "tests/test_mutants_*.py"],
     },
     "host": {
         "source": ["hal_hil/"],
@@ -62,8 +68,8 @@ def equivalents() -> dict[str, str]:
     return out
 
 
-def scratch_copy(work: Path) -> None:
-    if work.exists():
+def scratch_copy(work: Path, again: bool = False) -> None:
+    if work.exists() and not again:
         shutil.rmtree(work)
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, check=True, capture_output=True,
                            text=True).stdout.split()
@@ -73,16 +79,17 @@ def scratch_copy(work: Path) -> None:
         shutil.copy2(ROOT / f, dst)
     # the ordering plugin is imported by name from the directory pytest runs in
     shutil.copy2(ROOT / "bench" / "mutation_fast_first.py", work / "mutation_fast_first.py")
+    # (mutation_selection.json is written by configure, into the directory mutmut runs in)
 
 
 def configure(work: Path, target: dict, only: list[str]) -> None:
-    tests = sorted({str(p.relative_to(work)) for pattern in target["tests"]
-                    for p in work.glob(pattern)})
+    (work / "mutation_selection.json").write_text(json.dumps(target["tests"]))
+    tests = ["tests/"]  # narrowed by the plugin to target["tests"]
     lines = ["", "[tool.mutmut]",
              f"source_paths = {json.dumps(target['source'])}",
              f"only_mutate = {json.dumps(only or target.get('only', []))}",
              'also_copy = ["hal_hil/", "sim_bridge/", "firmware_model/", "configs/", "tools/", '
-             '"mutation_fast_first.py"]',
+             '"mutation_fast_first.py", "mutation_selection.json"]',
              f"pytest_add_cli_args_test_selection = {json.dumps(tests)}",
              'pytest_add_cli_args = ["-p", "no:cacheprovider", "-p", "mutation_fast_first", "-x", '
              '"-q", "-m", '
@@ -111,9 +118,11 @@ def main() -> int:
     ap.add_argument("--children", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path("/tmp/hal-hil-mutation"))
     ap.add_argument("--survivors", type=Path, help="write each survivor's diff here")
+    ap.add_argument("--again", action="store_true",
+                    help="re-test in the work directory of an earlier run (only what changed)")
     args = ap.parse_args()
     t0 = time.monotonic()
-    scratch_copy(args.work)
+    scratch_copy(args.work, args.again and (args.work / "mutants").is_dir())
     configure(args.work, TARGETS[args.target], args.only)
     with open(args.work / "mutmut-run.log", "w") as log:  # mutmut's own progress, if asked
         run = subprocess.run([str(MUTMUT), "run", "--max-children", str(args.children)],

@@ -1,22 +1,32 @@
-"""pytest plugin for mutation runs (loaded by ``bench/mutation.py`` in its scratch copy only):
-run a mutant's tests fastest first, by the durations mutmut measured, so that with ``-x`` a
-killed mutant costs its cheapest failing test instead of whatever the file order put first.
-Survivors cost the same either way; on this project's firmware most mutants die, and the
-slow tests (whole-rack runs) come last.
+"""pytest plugin for mutation runs (loaded by ``bench/mutation.py`` in its scratch copy only).
+
+* It narrows the collection to the test files the target names (``mutation_selection.json``,
+  globs): mutmut is configured with all of ``tests/``, so adding a test file does not change
+  mutmut's configuration (which would make it throw away every verdict).
+* It runs a mutant's tests fastest first, by the durations mutmut measured, so that with
+  ``-x`` a killed mutant costs its cheapest failing test instead of whatever the file order
+  put first. Survivors cost the same either way; most mutants die, and the slow tests
+  (whole-rack runs) come last.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import json
 from pathlib import Path
 
 _STATS = Path("mutmut-stats.json")
+_SELECTION = Path("mutation_selection.json")
 
 
 def pytest_collection_modifyitems(session, config, items) -> None:
-    """Sort by measured duration; tests mutmut never timed keep their place at the end."""
-    if not _STATS.is_file():
-        return
-    durations = json.loads(_STATS.read_text()).get("duration_by_test", {})
-    unknown = float("inf")
-    items.sort(key=lambda item: durations.get(item.nodeid, unknown))
+    if _SELECTION.is_file():
+        patterns = json.loads(_SELECTION.read_text())
+        keep = [i for i in items
+                if any(fnmatch.fnmatch(i.nodeid.split("::")[0], p) for p in patterns)]
+        config.hook.pytest_deselected(items=[i for i in items if i not in keep])
+        items[:] = keep
+    if _STATS.is_file():
+        durations = json.loads(_STATS.read_text()).get("duration_by_test", {})
+        unknown = float("inf")  # tests mutmut never timed keep their place, at the end
+        items.sort(key=lambda item: durations.get(item.nodeid, unknown))

@@ -195,26 +195,7 @@ def run(args: argparse.Namespace) -> dict:
     rack_bus.send_from = tagging(rack_bus.send_from, lambda: st["syncs"], 1)
     # the host's RPDOs: the SYNC it has sent last (its k; the wire's k-th SYNC)
     host_send = tagging(host_bus.send, lambda: master.sync_count, 0)
-    foreign_bus: list = [None]
-
-    def send_from_outside(msg, timeout=None):
-        """A send from the host's own code, outside the wire's callbacks (enable's
-        controlwords, SDO at boot): ``InProcessBus.send`` would run the wire until nothing is
-        pending, which never comes while the foreign sender keeps its queue full (the send
-        would not return). So it is queued, and the wire runs until only the foreign
-        connection's frames wait: the host's frame and any answer to it (an SDO response,
-        higher priority than 0x7E0) are through, as the bus's own semantics has them."""
-        if wire._delivering or wire._flushing or foreign_bus[0] is None:
-            return host_send(msg, timeout)
-        wire._flushing = True
-        try:
-            host_send(msg, timeout)
-        finally:
-            wire._flushing = False
-        while any(p[5] is not foreign_bus[0] for p in wire._pending):
-            wire.run_until(wire._next_frame_end())
-
-    host_bus.send = send_from_outside
+    host_bus.send = host_send
 
     def host_heard(msg: can.Message) -> None:
         if 0x181 <= msg.arbitration_id <= 0x186 and st["tag"][1]:
@@ -230,11 +211,12 @@ def run(args: argparse.Namespace) -> dict:
         assert lk.layout.feed_forward == "off", lk.cfg.name
 
     # ---- foreign traffic ----------------------------------------------------------------------
-    foreign = InProcessBus(arm.channel_name, bitrate=wire.bitrate)
+    # a background connection: a send from the host's own code (enable's controlwords, SDO)
+    # returns once only its frames wait, though it keeps its queue full for good
+    foreign = InProcessBus(arm.channel_name, bitrate=wire.bitrate, background=True)
     # it hears every frame too: without a listener they would queue in it for good (a
     # python-can bus nobody reads; the soak's first cause of memory growth)
     foreign.add_listener(lambda m: None)
-    foreign_bus[0] = foreign
     payloads = [bytes([i, 0x55, 0xAA, 0x0F, 0xF0, 0x33, 0xCC, i ^ 0xFF]) for i in range(64)]
     fi = [0]
 

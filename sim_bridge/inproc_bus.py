@@ -87,6 +87,7 @@ class VirtualCanChannel(ErrorStates):
         self._load_since_ns = 0
         self._delivering = False
         self._flushing = False
+        self._background = 0  # connections made with background=True (see flush)
         self._ns_cache: dict[tuple, int] = {}
         self._next: tuple | None = None  # arbitration result, until it changes
         self._nfaults = 0  # len(faults) when _next was computed: a new rule invalidates it
@@ -200,7 +201,8 @@ class VirtualCanChannel(ErrorStates):
             self.flush()
 
     def flush(self) -> None:
-        """Deliver everything pending (and timers due meanwhile), advancing the clock.
+        """Deliver everything pending (and timers due meanwhile), advancing the clock, until
+        nothing but background connections' frames waits.
 
         Not re-entered: a frame sent by a timer or a listener while this runs just joins the
         queue, so the wire keeps one timeline."""
@@ -208,7 +210,7 @@ class VirtualCanChannel(ErrorStates):
             return
         self._flushing = True
         try:
-            while self._pending:
+            while self._pending and not self._only_background_waits():
                 t_frame = self._next_frame_end()
                 if self._timers and self._timers[0][0] < t_frame:
                     t_timer, _, fn = heapq.heappop(self._timers)
@@ -218,6 +220,14 @@ class VirtualCanChannel(ErrorStates):
                 self._deliver_next()
         finally:
             self._flushing = False
+
+    def _only_background_waits(self) -> bool:
+        """Every pending frame is a background connection's (``background=True``: a traffic
+        generator that may keep its queue full for good). A send from outside the wire's
+        callbacks then returns: its frame, and whatever answered it, is through."""
+        if not self._background:
+            return False
+        return all(p[5] is not None and p[5].background for p in self._pending)
 
     def _arbitrate(self) -> tuple[_Pending, int, int, _Hit | None]:
         """The frame that wins the bus next, when it starts and ends, and the error rule that
@@ -350,11 +360,17 @@ class InProcessBus(can.BusABC):
 
     def __init__(self, channel: Any = "inproc0", bitrate: int = 1_000_000,
                  receive_own_messages: bool = False, tx_queue_len: int = 64,
-                 receive_error_frames: bool = True, **kwargs: Any) -> None:
+                 receive_error_frames: bool = True, background: bool = False,
+                 **kwargs: Any) -> None:
         self.tx_queue_len = tx_queue_len  # frames that may wait for the bus, as a controller's
+        # A background connection (a traffic generator, cangen's part) is not waited for: a
+        # send from outside the wire's callbacks returns once only background frames are
+        # pending, not when the wire is idle (which a saturating generator never lets it be).
+        self.background = background
         self.tx_pending = 0
         self.channel_info = f"in-process CAN channel {channel!r}"
         self.wire = get_channel(str(channel), bitrate)
+        self.wire._background += background
         self.receive_own_messages = receive_own_messages
         self.receive_error_frames = receive_error_frames
         self._queue: deque[can.Message] = deque()
@@ -426,6 +442,7 @@ class InProcessBus(can.BusABC):
     def shutdown(self) -> None:
         if self in self.wire.buses:
             self.wire.buses.remove(self)
+            self.wire._background -= self.background
             self.wire._rewire()
         super().shutdown()
 

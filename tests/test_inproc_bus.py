@@ -115,3 +115,38 @@ def test_same_script_same_timestamps():
 def test_get_channel_validates_bitrate():
     with pytest.raises(ValueError):
         get_channel("bad-rate", bitrate=0)
+
+
+def test_a_send_returns_with_its_answer_while_a_background_generator_saturates_the_bus(request):
+    """A traffic generator that keeps its transmit queue full (cangen at the bus's limit):
+    a send from outside the callbacks returns once its frame and the answer to it are through,
+    instead of running the wire for good (the soak's hang)."""
+    name = f"t-{request.node.name}"
+    host = can.Bus(interface="inproc", channel=name)
+    node = can.Bus(interface="inproc", channel=name)
+    gen = can.Bus(interface="inproc", channel=name, background=True, tx_queue_len=8)
+    wire = host.wire
+    answers: list[can.Message] = []
+    node.add_listener(lambda m: node.send(msg(0x581, m.data)) if m.arbitration_id == 0x601
+                      else None)
+    host.add_listener(lambda m: answers.append(m) if m.arbitration_id == 0x581 else None)
+    gen.add_listener(lambda m: None)
+    fill = [0]
+
+    def flood() -> None:  # every 50 us, as many 0x7E0 frames as its queue takes
+        while gen.tx_pending < gen.tx_queue_len:
+            fill[0] += 1
+            gen.send(msg(0x7E0, bytes(8)))
+
+    wire.call_every(50_000, flood)
+    wire.run_for(0.01)
+    assert wire.bus_load() > 0.95
+    t0 = wire.now
+    host.send(msg(0x601, bytes([0x40, 0, 0x10, 0, 0, 0, 0, 0])))
+    assert [m.data[0] for m in answers] == [0x40]  # the answer came within the send
+    assert wire.now - t0 < 0.001  # higher priority than the flood: within a few frames
+    assert wire._pending  # the generator's frames still wait: not run until idle
+    for b in (host, node, gen):
+        b.shutdown()
+    assert wire._background == 0
+    remove_channel(name)
