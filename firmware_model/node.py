@@ -436,17 +436,19 @@ class ServoNode:
         def torque_offset(sub: int, v: int) -> None:
             node.drive.torque_offset = v / 1000.0 * node.drive.params.rated_torque
 
-        def refusing(fn: Callable[[Any], None]) -> Callable[[int, Any], None]:
+        def refusing(index: int, fn: Callable[[Any], None]) -> None:
+            """``fn(value)`` handles writes to ``index``; its refusal is the SDO abort, and its
+            reason (which the abort code cannot carry) goes to the log."""
             def handler(sub: int, v: Any) -> None:
                 try:
                     fn(v)
-                except TableError as exc:
-                    raise SdoAbortedError(exc.abort_code) from None
-                except DriveRefusalError:
-                    raise SdoAbortedError(ABORT_STATE) from None
-                except ValueError:
-                    raise SdoAbortedError(ABORT_INVALID_VALUE) from None
-            return handler
+                except (TableError, DriveRefusalError, ValueError) as exc:
+                    code = exc.abort_code if isinstance(exc, TableError) else \
+                        ABORT_STATE if isinstance(exc, DriveRefusalError) else ABORT_INVALID_VALUE
+                    logger.info("node %d: 0x%04X refused (abort 0x%08X): %s", node.id, index,
+                                code, exc)
+                    raise SdoAbortedError(code) from None
+            s.on_write(index, handler, config=False)
 
         def simulated_fault(v: int) -> None:
             node.drive.simulated_fault = v
@@ -458,12 +460,12 @@ class ServoNode:
         s.on_write(0x6060, mode, config=False)
         s.on_write(0x607A, target, config=False)
         s.on_write(0x60B2, torque_offset)
-        s.on_write(0x2100, refusing(lambda v: node.drive.load_location_table(
-            decode_location_table(v, cap))), config=False)
-        s.on_write(0x2200, refusing(lambda v: node.drive.load_inertia_table(
-            decode_inertia_table(v, cap))), config=False)
-        s.on_write(0x2300, refusing(lambda v: node.drive.segment_control(v)), config=False)
-        s.on_write(0x2700, refusing(simulated_fault), config=False)
+        refusing(0x2100, lambda v: node.drive.load_location_table(
+            decode_location_table(v, cap)))
+        refusing(0x2200, lambda v: node.drive.load_inertia_table(
+            decode_inertia_table(v, cap)))
+        refusing(0x2300, lambda v: node.drive.segment_control(v))
+        refusing(0x2700, simulated_fault)
         for index in PARAM_OBJECTS:
             s.on_write(index, self._param_written(index))
 
