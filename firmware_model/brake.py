@@ -57,11 +57,6 @@ class Brake:
             self._remaining_us -= dt_us
             self._settle()
 
-    def force_engaged(self) -> None:
-        """Power loss or reset: the brake is closed, no delay to wait for."""
-        self.state = BrakeState.ENGAGED
-        self._remaining_us = 0
-
     def _settle(self) -> None:
         if self._remaining_us <= 0:
             if self.state == BrakeState.RELEASING:

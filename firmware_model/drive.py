@@ -278,10 +278,12 @@ class Drive:
         if self.emcy_hook is not None:
             self.emcy_hook(code)
 
-    def connection_lost(self, option: int) -> None:
-        """Heartbeat of the master lost: act per 0x6007 (the node has sent EMCY 0x8130)."""
+    def connection_lost(self, option: int, code: int) -> None:
+        """An abort-connection event (the master's heartbeat lost: ``code`` 0x8130; bus-off:
+        0x8140): act per 0x6007, 1 fault ``code`` (already faulted: recorded and reported), 2
+        disable voltage, 3 quick stop, 0 nothing (for 0, 2 and 3 the node sends the EMCY)."""
         if option == 1:
-            self.raise_fault(0x8130)
+            self.raise_fault(code)
         elif option == 2:
             self.local_command(Command.DISABLE_VOLTAGE)
         elif option == 3:

@@ -276,11 +276,9 @@ class ServoNode:
 
     def _heartbeat_lost(self) -> None:
         option = self.store.value(0x6007)
-        if option == 1 and not self.drive.faulted:
-            self.drive.raise_fault(EMCY_HEARTBEAT)  # the fault hook sends the EMCY
-        else:
+        if option != 1:  # (a fault's EMCY is sent by the fault hook)
             self.emcy.emit(EMCY_HEARTBEAT, self.now_us, ERR_GENERIC | ERR_COMMUNICATION)
-            self.drive.connection_lost(option)
+        self.drive.connection_lost(option, EMCY_HEARTBEAT)
 
     def _heartbeat_back(self) -> None:
         """A lost producer is heard again: its communication error is gone. The register
@@ -309,11 +307,8 @@ class ServoNode:
         now = self.now_us
         if state is BusState.ERROR:
             option = self.store.value(0x6007)
-            if option == 1:
-                if not self.drive.faulted:
-                    self.drive.raise_fault(EMCY_BUS_OFF_RECOVERED)
-            else:
-                self.drive.connection_lost(option)
+            if option != 1 or not self.drive.faulted:  # (its EMCY cannot go out: off the bus)
+                self.drive.connection_lost(option, EMCY_BUS_OFF_RECOVERED)
             return
         if old is BusState.ERROR:
             self.emcy.emit(EMCY_BUS_OFF_RECOVERED, now, ERR_GENERIC | ERR_COMMUNICATION)

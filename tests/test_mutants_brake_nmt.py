@@ -46,20 +46,6 @@ def test_a_brake_without_delay_switches_at_once_and_one_of_1_us_after_1_us():
     assert b.is_open
 
 
-def test_force_engaged_closes_at_once_and_the_next_release_waits_its_delay():
-    b = Brake(10, 10)
-    b.command(True)
-    b.advance(10)
-    assert b.is_open
-    b.force_engaged()
-    assert b.state is BrakeState.ENGAGED and b.is_closed
-    b.command(True)
-    b.advance(9)
-    assert b.state is BrakeState.RELEASING
-    b.advance(1)
-    assert b.is_open
-
-
 def test_nmt_states_and_commands():
     n = NmtSlaveState()
     assert n.state is NmtState.INITIALISING

@@ -61,10 +61,10 @@ def test_a_block_download_with_size_and_crc_frame_by_frame(rig):
     assert exchange(rig, bytes([0x81]) + value + bytes(3)) == [
         bytes([0xA2, 0x01, 0x7F, 0, 0, 0, 0, 0])]  # last segment: acked with its number
     assert exchange(rig, end(value, 3)) == [bytes([0xA1, 0, 0, 0, 0, 0, 0, 0])]
-    assert rig.master.sdo[WINDOW].raw == 0x01020304
     k = len(rig.link.frames)
-    rig.run(SDO_TIMEOUT_S * 1.5)  # the transfer is over: nothing times out
-    assert [d for _, c, d in rig.link.frames[k:] if c == SDO_TX] == []
+    rig.run(SDO_TIMEOUT_S * 1.5)  # the transfer is over: nothing times out (before any other
+    assert [d for _, c, d in rig.link.frames[k:] if c == SDO_TX] == []  # request resets it)
+    assert rig.master.sdo[WINDOW].raw == 0x01020304
     assert upload_answers(rig)
 
 

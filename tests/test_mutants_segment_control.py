@@ -170,3 +170,16 @@ def test_a_refused_0x2300_write_is_the_sdo_abort_and_its_reason_is_logged(seg, c
     assert [r.getMessage() for r in caplog.records] == [
         "node 3: 0x2300 refused (abort 0x08000022): a segment move is already running",
         "node 3: 0x2300 refused (abort 0x06090030): segment control 0x0008 has undefined bits"]
+
+
+def test_an_armed_move_waits_out_a_halt_before_it_starts(seg):
+    d = seg.drive
+    d.segment_control(SEG_START)
+    seg.cw(0x010F)  # halt (bit 8)
+    seg.link.sync()
+    seg.run(ticks=2)
+    assert d.segment_armed and d.follower is None  # halted: not started
+    seg.cw(0x000F)
+    seg.link.sync()
+    seg.run(ticks=1)
+    assert d.follower is not None and not d.segment_armed
