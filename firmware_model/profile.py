@@ -44,12 +44,13 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
                  dt: float) -> bool:
     """One step of a trapezoidal move toward ``target``; True when it has arrived.
 
-    The generator brakes when one more step would leave less than the stopping distance at
-    ``decel``, at the deceleration (at most ``decel``) that lands exactly on the target with
-    no overshoot; otherwise it accelerates at ``accel`` up to ``v_max``, never faster than
-    it can still stop from. It handles a target that changes mid-move (including a reversal)
-    because it only looks at the present state; a target moved closer than the stopping
-    distance is passed and approached again, braking at ``decel``.
+    The speed toward the target rises at ``accel`` up to ``v_max`` and is never more than it
+    can still stop from at ``decel`` in the distance left after this step, so the braking
+    phase is exactly ``decel`` and the move lands on the target with no overshoot. Moving away
+    (a reversal), it brakes at ``decel`` first; faster than ``v_max`` (lowered mid-move), it
+    slows at ``decel``. It only looks at the present state, so a target or limit that changes
+    mid-move is followed smoothly; a target moved closer than the stopping distance is passed
+    and approached again.
     """
     v_max = max(v_max, 1e-12)
     accel = max(accel, 1e-12)
@@ -60,38 +61,32 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
         d.position, d.velocity, d.acceleration = target, 0.0, 0.0
         return True
     direction = math.copysign(1.0, err) if err != 0.0 else -math.copysign(1.0, v)
-    stopping = v * v / (2.0 * decel)
-    moving_toward = v * direction > 0.0
-    if moving_toward and stopping >= abs(err) - abs(v) * dt:
-        # Brake now: one more step at this speed would leave less than the stopping distance.
-        # At the deceleration that lands exactly on the target (at most ``decel``, since the
-        # decision looks a step ahead); a target moved closer than that overshoots at decel.
-        a_land = v * v / (2.0 * abs(err)) if err != 0.0 else math.inf
-        a = -direction * min(a_land, decel)
-        # Land exactly when the remaining distance fits in this step.
-        if abs(v) <= abs(a) * dt:
+    speed = v * direction  # toward the target; negative while moving away
+    c = decel * dt  # the speed one step of braking takes off
+    if speed < 0.0:
+        new, a = speed + c, decel  # moving away: brake first
+    else:
+        if speed <= c and abs(err) <= 0.5 * speed * dt + 1e-15:
+            # it stops within this step, on the target (the last step of the braking)
             d.position, d.velocity, d.acceleration = target, 0.0, 0.0
             return True
-    elif not moving_toward and v != 0.0:
-        a = direction * decel  # moving away: brake first
-    else:
-        a = direction * accel if abs(v) < v_max else 0.0
-    v_new = v + a * dt
-    # Never faster than what can still be stopped at ``decel`` in the distance left after this
-    # step (else a high acceleration with a low deceleration overshoots): the largest v_new
-    # with v_new^2 / (2 decel) <= |err| - (|v| + v_new) dt / 2.
-    c = decel * dt
-    v_stop = 0.5 * (math.sqrt(max(c * c + 8.0 * decel * abs(err) - 4.0 * c * abs(v), 0.0)) - c)
-    if moving_toward and abs(v_new) > v_stop:
-        v_new = direction * max(v_stop, abs(v) - decel * dt)
-        a = (v_new - v) / dt
-    if abs(v_new) > v_max and v_new * direction > 0:
-        v_new = direction * v_max
-        a = (v_new - v) / dt
+        if speed > v_max:
+            new, a = max(v_max, speed - c), -decel
+        elif speed + accel * dt <= v_max:
+            new, a = speed + accel * dt, accel
+        else:
+            new, a = v_max, 0.0 if speed == v_max else (v_max - speed) / dt
+        # the largest speed with new^2 / (2 decel) <= |err| - (speed + new) dt / 2
+        bound = 0.5 * (math.sqrt(max(c * c + 8.0 * decel * abs(err) - 4.0 * c * speed, 0.0))
+                       - c)
+        if new > bound:
+            new = max(bound, speed - c)
+            a = -decel if new == speed - c else (new - speed) / dt
+    v_new = direction * new
     d.position += 0.5 * (v + v_new) * dt
     d.velocity = v_new
-    d.acceleration = a
-    if (target - d.position) * direction < 0.0 and abs(v_new) <= decel * dt * 2:
-        d.position, d.velocity, d.acceleration = target, 0.0, 0.0
+    d.acceleration = direction * a
+    if (target - d.position) * direction < 0.0 and abs(v_new) <= 2.0 * c:
+        d.position, d.velocity, d.acceleration = target, 0.0, 0.0  # passed it at a crawl
         return True
     return False

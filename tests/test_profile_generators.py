@@ -42,7 +42,7 @@ def test_a_move_from_rest_is_the_trapezoid():
     dist = 1.0
     steps = run(Demand(0.0), dist)
     t_total = dist / V_MAX + V_MAX / (2 * ACCEL) + V_MAX / (2 * DECEL)
-    assert len(steps) * DT == pytest.approx(t_total, abs=3 * DT)
+    assert len(steps) * DT == pytest.approx(t_total, abs=1.5 * DT)
     assert steps[-1] == (dist, 0.0, 0.0)
     positions = [p for p, _, _ in steps]
     assert all(b >= a for a, b in itertools.pairwise(positions))  # monotonic: no overshoot
@@ -55,8 +55,8 @@ def test_a_move_from_rest_is_the_trapezoid():
     cruise = [a for _, v, a in steps if v == pytest.approx(V_MAX, rel=1e-12)]
     assert len(cruise) > 1000 and all(abs(a) < 1e-6 for a in cruise[1:])
     n_dec = round(V_MAX / DECEL / DT)
-    braking = [a for _, _, a in steps[-n_dec + 2:-3]]
-    assert braking and all(a == pytest.approx(-DECEL, rel=1e-6) for a in braking), braking[:5]
+    braking = [a for _, _, a in steps[-n_dec + 1:-1]]
+    assert braking and all(a == pytest.approx(-DECEL, rel=1e-9) for a in braking), braking[:5]
     # the analytic trapezoid, within what one step of timing can move it
     t1, t3 = V_MAX / ACCEL, t_total - V_MAX / DECEL
     for k in range(0, len(steps), 97):
@@ -110,11 +110,15 @@ def test_at_rest_on_the_target_it_has_arrived():
     assert (d.position, d.velocity, d.acceleration) == (0.7, 0.0, 0.0)
 
 
-def test_faster_than_v_max_toward_a_far_target_it_is_held_to_v_max():
+def test_faster_than_v_max_toward_a_far_target_it_slows_to_v_max_at_decel():
+    """0x6081 lowered mid-move: the speed comes down at the deceleration, not in one step."""
     d = Demand(0.0, velocity=0.6)
     profile_step(d, 100.0, V_MAX, ACCEL, DECEL, DT)
-    assert d.velocity == V_MAX
-    assert d.acceleration == pytest.approx((V_MAX - 0.6) / DT)
+    assert d.acceleration == -DECEL and d.velocity == pytest.approx(0.6 - DECEL * DT)
+    d = Demand(0.0, velocity=0.6)
+    for _ in range(round(0.2 / (DECEL * DT)) + 5):
+        profile_step(d, 100.0, V_MAX, ACCEL, DECEL, DT)
+    assert d.velocity == V_MAX and d.acceleration == 0.0
 
 
 def test_never_faster_than_what_can_still_stop_in_the_distance_left():
