@@ -513,6 +513,9 @@ class Drive:
             # which would drop the torque that holds a loaded axis and make it sag).
             self._stop_started_us = self.now_us
             self._stop_ramp_kind = ramp
+            if ramp in (StopRamp.CURRENT_LIMIT, StopRamp.VOLTAGE_LIMIT):
+                d.position = self.position  # to be held from here: the servo brakes as hard
+                #                             as its torque limit allows, then holds
         if ramp is StopRamp.HOLD:
             d.velocity = d.acceleration = 0.0
             done = True
@@ -520,8 +523,8 @@ class Drive:
             decel = (prm.profile_deceleration if ramp is StopRamp.SLOW_DOWN
                      else prm.quick_stop_deceleration)
             done = ramp_to_standstill(d, decel, self.dt)
-        else:  # current / voltage limit: brake as hard as the torque limit allows
-            d.position, d.velocity, d.acceleration = self.position, 0.0, 0.0
+        else:  # current / voltage limit: hold where the stop began
+            d.velocity = d.acceleration = 0.0
             done = True
         standstill = abs(self.velocity) <= prm.standstill_velocity
         timed_out = self.now_us - self._stop_started_us >= prm.stop_timeout_us
@@ -580,7 +583,7 @@ class Drive:
         self._csp_elapsed_us = e = self._csp_elapsed_us + self.dt_us
         if e > T_us:  # the next SYNC is late: hold the target (at e == T it is just reached,
             #           with this step's velocity, as the next interpolation begins)
-            d.position, d.velocity, d.acceleration = self._csp_to, 0.0, 0.0
+            d.position, d.velocity = self._csp_to, 0.0
             self._csp_elapsed_us = T_us + self.dt_us
             return
         T = self._csp_T
@@ -590,7 +593,7 @@ class Drive:
         # at rest would look as if it were still moving)
         d.position = self._csp_to if e == T_us else ((c3 * s + c2) * s + c1) * s + c0
         d.velocity = ((3 * c3 * s + 2 * c2) * s + c1) / T
-        d.acceleration = (6 * c3 * s + 2 * c2) / (T * T)
+        # (no acceleration demand: in CSP nothing uses it, the feed-forward is 0x60B2)
 
     def _limit(self, s: float, v: float) -> tuple[float, float]:
         """The servo's set point from the demand: software limits, then the swing-time tracks.

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 @dataclass
 class Demand:
-    """A servo set point: position, velocity and acceleration demand."""
+    """A servo set point: position, velocity and acceleration demand (the acceleration as the
+    generators command it: the servo's feed-forward comes from the mode, J a + G in segment mode,
+    0x60B2 in CSP, which leaves it alone)."""
 
     position: float
     velocity: float = 0.0
