@@ -26,7 +26,7 @@ from canopen.sdo import SdoAbortedError
 from firmware_model.cia402 import BRAKE_RELEASED_STATES, OptionCodes
 from firmware_model.drive import Drive, DriveParams, DriveRefusalError
 from firmware_model.drive_profile import DEFAULT_EDS, FULL_PROFILE, DriveProfile
-from firmware_model.emcy import ERR_COMMUNICATION, ERR_GENERIC, EmcyProducer
+from firmware_model.emcy import EmcyProducer
 from firmware_model.nmt import (
     EMCY_STATES,
     NMT_RESET_NODE,
@@ -277,7 +277,7 @@ class ServoNode:
     def _heartbeat_lost(self) -> None:
         option = self.store.value(0x6007)
         if option != 1:  # (a fault's EMCY is sent by the fault hook)
-            self.emcy.emit(EMCY_HEARTBEAT, self.now_us, ERR_GENERIC | ERR_COMMUNICATION)
+            self.emcy.emit(EMCY_HEARTBEAT, self.now_us)
         self.drive.connection_lost(option, EMCY_HEARTBEAT)
 
     def _heartbeat_back(self) -> None:
@@ -311,9 +311,9 @@ class ServoNode:
                 self.drive.connection_lost(option, EMCY_BUS_OFF_RECOVERED)
             return
         if old is BusState.ERROR:
-            self.emcy.emit(EMCY_BUS_OFF_RECOVERED, now, ERR_GENERIC | ERR_COMMUNICATION)
+            self.emcy.emit(EMCY_BUS_OFF_RECOVERED, now)
         elif state is BusState.PASSIVE:
-            self.emcy.emit(EMCY_CAN_PASSIVE, now, ERR_GENERIC | ERR_COMMUNICATION)
+            self.emcy.emit(EMCY_CAN_PASSIVE, now)
             return
         if not self.drive.faulted and not self.hb_consumer.lost:
             self.emcy.clear(now)
@@ -327,8 +327,7 @@ class ServoNode:
         self.emcy.warn(code, self.now_us)
 
     def _on_fault(self, code: int) -> None:
-        bits = ERR_GENERIC | (ERR_COMMUNICATION if code == EMCY_HEARTBEAT else 0)
-        self.emcy.emit(code, self.now_us, None if code != EMCY_HEARTBEAT else bits)
+        self.emcy.emit(code, self.now_us)  # (its error register bits follow from the code)
 
     def _on_fault_reset(self) -> None:
         self.emcy.clear(self.now_us)
