@@ -110,7 +110,6 @@ class ServoNode:
         self.hb_period_us = 0
         self._next_hb_us = 0
         self.sync_cob_id = 0x80
-        self.sync_count = 0
         self.sync_period_us = 0  # 0x1006: expected SYNC period, 0 = no SYNC monitoring
         self._last_sync_us: int | None = None
         self._sync_lost_reported = False
@@ -166,7 +165,6 @@ class ServoNode:
         self.pdo.reset_counters()
         self._params_dirty = True
         self._sync_params()
-        self.sync_count = 0
         # Boot-up message, then pre-operational (CiA 301 7.2.8.2.2.1).
         self.transmit(0x700 + self.id, b"\x00")
         self.nmt.booted()
@@ -223,7 +221,6 @@ class ServoNode:
         """SYNC: apply latched RPDOs, let the drive latch its set points."""
         self.pdo.compile()
         self._sync_params()
-        self.sync_count += 1
         self._last_sync_us = self.now_us
         self._sync_lost_reported = False
         if self.nmt.state == NmtState.OPERATIONAL:

@@ -222,3 +222,13 @@ def test_leaving_operational_drops_latched_rpdos_and_restarts_the_sync_count(rig
     assert sent(rig, EMCY, k) == []
     rig.link.sync()
     assert len(sent(rig, TPDO1, k)) == 1
+
+
+def test_a_start_command_while_operational_keeps_the_sync_count(rig):
+    remap(rig, 0x1800, 0x1A00, [0x60410010], trans_type=2)
+    operational(rig)
+    k = len(rig.link.frames)
+    rig.link.sync()  # 1 of 2
+    operational(rig)  # start again: still operational, nothing to reset
+    rig.link.sync()  # 2 of 2: sent
+    assert len(sent(rig, TPDO1, k)) == 1
