@@ -23,7 +23,7 @@ from hal_hil.testing import CandumpLog
 from sim_bridge import can_errors as ce
 from sim_bridge.can_errors import FaultConfinement
 from sim_bridge.inproc_bus import FaultRule, InProcessBus, remove_channel
-from tests.conftest import NODE_ID, make_rig
+from tests.conftest import NODE_ID
 
 ACTIVE, PASSIVE, BUS_OFF = can.BusState.ACTIVE, can.BusState.PASSIVE, can.BusState.ERROR
 
@@ -253,32 +253,8 @@ def emcys(rig) -> list[tuple[int, int]]:
     return [struct.unpack_from("<HB", d) for d in rig.link.frames_with_id(0x80 + NODE_ID)]
 
 
-def test_error_passive_and_back_emcy_8120_then_error_reset(rig):
-    rig.node.can_state_changed(PASSIVE)
-    rig.node.can_state_changed(ACTIVE)
-    assert emcys(rig) == [(0x8120, 0x11), (0x0000, 0x00)]
-    assert rig.node.emcy.history[0] == 0x8120
-
-
-@pytest.mark.parametrize(("option", "state"), [(0, State.OPERATION_ENABLED),
-                                               (1, State.FAULT),
-                                               (2, State.SWITCH_ON_DISABLED),
-                                               (3, State.SWITCH_ON_DISABLED)])
-def test_bus_off_acts_per_0x6007_and_recovery_sends_8140(option, state):
-    rig = make_rig()
-    rig.master.sdo[0x6007].raw = option
-    rig.enable(mode=8)
-    assert rig.drive.sm.state == State.OPERATION_ENABLED and rig.drive.brake.is_open
-    rig.node.can_state_changed(BUS_OFF)
-    rig.run(0.5)
-    assert rig.drive.sm.state == state
-    assert rig.drive.brake.is_closed is (state != State.OPERATION_ENABLED)
-    rig.node.can_state_changed(ACTIVE)
-    codes = [code for code, _ in emcys(rig)]
-    if option == 1:  # the fault's own EMCY (lost on a real bus-off) and the recovery's
-        assert codes == [0x8140, 0x8140] and rig.drive.error_code == 0x8140
-    else:  # recovered, and no other error: the error reset follows
-        assert codes == [0x8140, 0x0000]
+# (the node's reaction to each error state, per 0x6007 and with its EMCYs, is driven directly in
+# tests/test_mutants_node_power_and_can.py)
 
 
 # ---- the system: one drive into bus-off ----------------------------------------------------------

@@ -59,12 +59,17 @@ def test_a_switch_back_to_csp_does_not_interpolate_toward_a_stale_target():
     assert d.demand.position == pytest.approx(0.5, abs=1e-6)  # the next SYNC latches it
 
 
-def test_a_switch_while_a_segment_move_is_armed_ends_it_stopped():
+def armed(duration_ms: int):
+    """A segment move armed (START written), in Operation enabled."""
     rig = make_rig()
     rig.enable(mode=-1)
-    d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.1, 100),))
-    d.segment_control(SEG_START)
+    rig.drive.load_location_table((LocationSegment.rest_to_rest(0.0, 0.05, duration_ms),))
+    rig.drive.segment_control(SEG_START)
+    return rig, rig.drive
+
+
+def test_a_switch_while_a_segment_move_is_armed_ends_it_stopped():
+    rig, d = armed(100)
     rig.master.sdo[0x6060].raw = 8  # armed, not running: the node lets the mode change
     rig.run(ticks=1)
     assert not d.segment_armed and d.follower is None
@@ -72,11 +77,7 @@ def test_a_switch_while_a_segment_move_is_armed_ends_it_stopped():
 
 
 def test_a_switch_after_a_move_parked_the_joint_releases_the_brake():
-    rig = make_rig()
-    rig.enable(mode=-1)
-    d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.05, 50),))
-    d.segment_control(SEG_START)
+    rig, d = armed(50)
     rig.link.sync()
     rig.run(1.0)
     assert d.parked and d.brake.is_closed

@@ -21,20 +21,10 @@ from firmware_model.object_store import (
 )
 from sim_bridge.rigid_joint import RigidJoint
 from tests.conftest import NODE_ID, make_rig
+from tests.sdo_frames import abort_frame, exchange
 
-SDO_RX, SDO_TX = 0x600 + NODE_ID, 0x580 + NODE_ID
 VELOCITY = 0x6081  # profile velocity, UNSIGNED32 rw, public in both profiles
 TABLE = 0x2100  # location table: internal (hidden) in the plain profile
-
-
-def exchange(rig, frame: bytes) -> list[bytes]:
-    k = len(rig.link.frames)
-    rig.link.deliver(SDO_RX, frame)
-    return [d for _, c, d in rig.link.frames[k:] if c == SDO_TX]
-
-
-def abort_frame(index: int, sub: int, code: int) -> bytes:
-    return struct.pack("<BHBI", 0x80, index, sub, code)
 
 
 @pytest.fixture

@@ -17,9 +17,8 @@ from firmware_model.object_store import (
     MAX_TRANSFER,
     SDO_TIMEOUT_S,
 )
-from tests.conftest import NODE_ID
+from tests.sdo_frames import SDO_TX, abort_frame, exchange
 
-SDO_RX, SDO_TX = 0x600 + NODE_ID, 0x580 + NODE_ID
 WINDOW = 0x6065  # following error window, UNSIGNED32 rw
 INITIATE_SIZE_CRC = 0xC6  # ccs 6, cc (client CRC) 0x04, s (size given) 0x02, cs 0 initiate
 
@@ -28,16 +27,6 @@ def crc(data: bytes) -> int:
     c = CrcXmodem()
     c.process(data)
     return c.final()
-
-
-def exchange(rig, frame: bytes) -> list[bytes]:
-    k = len(rig.link.frames)
-    rig.link.deliver(SDO_RX, frame)
-    return [d for _, c, d in rig.link.frames[k:] if c == SDO_TX]
-
-
-def abort_frame(index: int, sub: int, code: int) -> bytes:
-    return struct.pack("<BHBI", 0x80, index, sub, code)
 
 
 def initiate(command: int, index: int, sub: int, size: int = 0) -> bytes:
