@@ -91,6 +91,9 @@ def configure(work: Path, target: dict, only: list[str]) -> None:
              'also_copy = ["hal_hil/", "sim_bridge/", "firmware_model/", "configs/", "tools/", '
              '"mutation_fast_first.py", "mutation_selection.json"]',
              f"pytest_add_cli_args_test_selection = {json.dumps(tests)}",
+             # one process imports and collects the tests once, then forks a child per
+             # mutant (the default forks a bare process that imports everything again)
+             'process_isolation = "forkserver"', 'forkserver_warmup = "collect"',
              'pytest_add_cli_args = ["-p", "no:cacheprovider", "-p", "mutation_fast_first", "-x", '
              '"-q", "-m", '
              '"not vcan and not realtime", "--deselect", '
