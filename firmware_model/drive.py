@@ -365,7 +365,7 @@ class Drive:
         self.internal_limit = self._pp_limited and self.mode == MODE_PROFILE_POSITION
         d = self.demand
         if not servo_on:
-            d.position, d.velocity, d.acceleration = p, 0.0, 0.0
+            d.position, d.velocity = p, 0.0
             self.servo.reset()
             stopped = abs(v) <= prm.standstill_velocity
         else:
@@ -376,7 +376,7 @@ class Drive:
                 # closing/closed after a segment move ended (hold until it has closed).
                 if self.hold_position is None:
                     self.hold_position = p
-                d.position, d.velocity, d.acceleration = self.hold_position, 0.0, 0.0
+                d.position, d.velocity = self.hold_position, 0.0
                 if self.parked and self.brake.is_closed:
                     servo_on = False
             elif self.halted:
@@ -498,7 +498,7 @@ class Drive:
             self.segment_armed = False
             self._stop_segments(JointStatus.STOPPED)
         self.mode = self.mode_requested
-        self.demand = Demand(self.position, 0.0, 0.0)
+        self.demand = Demand(self.position)
         self._pp_target = self._pp_next = None
         self.setpoint_ack = False
         self._csp_valid = False
@@ -517,14 +517,14 @@ class Drive:
                 d.position = self.position  # to be held from here: the servo brakes as hard
                 #                             as its torque limit allows, then holds
         if ramp is StopRamp.HOLD:
-            d.velocity = d.acceleration = 0.0
+            d.velocity = 0.0
             done = True
         elif ramp in (StopRamp.SLOW_DOWN, StopRamp.QUICK_STOP):
             decel = (prm.profile_deceleration if ramp is StopRamp.SLOW_DOWN
                      else prm.quick_stop_deceleration)
             done = ramp_to_standstill(d, decel, self.dt)
         else:  # current / voltage limit: hold where the stop began
-            d.velocity = d.acceleration = 0.0
+            d.velocity = 0.0
             done = True
         standstill = abs(self.velocity) <= prm.standstill_velocity
         timed_out = self.now_us - self._stop_started_us >= prm.stop_timeout_us
@@ -561,7 +561,7 @@ class Drive:
                 self.then_tag = f.then_reached[-1]
                 f.then_reached.clear()
             s = f.sample()
-            d.position, d.velocity, d.acceleration = s.position, s.velocity, s.acceleration
+            d.position, d.velocity = s.position, s.velocity
             self.inertia_control = int(s.control)
             if s.control == InertiaControl.FREE:
                 return 0.0, False
@@ -570,7 +570,7 @@ class Drive:
             if s.control == InertiaControl.NODRIVE:
                 return 0.0, True
             return s.inertia * s.acceleration + s.gravity, True
-        d.velocity = d.acceleration = 0.0  # no mode, or nothing to follow: hold
+        d.velocity = 0.0  # no mode, or nothing to follow: hold
         return 0.0, True
 
     def _csp_interpolate(self, d: Demand) -> None:
@@ -593,7 +593,6 @@ class Drive:
         # at rest would look as if it were still moving)
         d.position = self._csp_to if e == T_us else ((c3 * s + c2) * s + c1) * s + c0
         d.velocity = ((3 * c3 * s + 2 * c2) * s + c1) / T
-        # (no acceleration demand: in CSP nothing uses it, the feed-forward is 0x60B2)
 
     def _limit(self, s: float, v: float) -> tuple[float, float]:
         """The servo's set point from the demand: software limits, then the swing-time tracks.

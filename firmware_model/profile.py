@@ -12,13 +12,12 @@ from dataclasses import dataclass
 
 @dataclass
 class Demand:
-    """A servo set point: position, velocity and acceleration demand (the acceleration as the
-    generators command it: the servo's feed-forward comes from the mode, J a + G in segment mode,
-    0x60B2 in CSP, which leaves it alone)."""
+    """A servo set point: position and velocity demand. (No acceleration: the servo's
+    feed-forward comes from the mode, J a + G of the segment tables or 0x60B2 in CSP, so a
+    generated acceleration would be data nobody reads.)"""
 
     position: float
     velocity: float = 0.0
-    acceleration: float = 0.0
 
 
 def ramp_to_standstill(d: Demand, decel: float, dt: float) -> bool:
@@ -26,19 +25,16 @@ def ramp_to_standstill(d: Demand, decel: float, dt: float) -> bool:
     v = d.velocity
     if v == 0.0 or decel <= 0.0:
         d.velocity = 0.0
-        d.acceleration = 0.0
         return True
     dv = decel * dt
     if abs(v) <= dv:
         # Stops inside this step: the exact stopping point.
         d.position += v * abs(v) / (2.0 * decel)
         d.velocity = 0.0
-        d.acceleration = 0.0
         return True
     a = -math.copysign(decel, v)
     d.position += v * dt + 0.5 * a * dt * dt
     d.velocity = v + a * dt
-    d.acceleration = a
     return False
 
 
@@ -60,35 +56,30 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
     err = target - d.position
     v = d.velocity
     if abs(err) < 1e-12 and abs(v) < 1e-12:
-        d.position, d.velocity, d.acceleration = target, 0.0, 0.0
+        d.position, d.velocity = target, 0.0
         return True
-    direction = math.copysign(1.0, err) if err != 0.0 else -math.copysign(1.0, v)
-    speed = v * direction  # toward the target; negative while moving away
+    # toward the target (at the target exactly, +1: moving either way is then "away" from
+    # the side it is on, and both readings brake the same)
+    direction = math.copysign(1.0, err)
+    speed = v * direction  # negative while moving away
     c = decel * dt  # the speed one step of braking takes off
     if speed < 0.0:
-        new, a = speed + c, decel  # moving away: brake first
+        new = speed + c  # moving away: brake first
+    elif speed <= c * (1.0 + 1e-9) and abs(err) <= 0.5 * speed * dt * (1.0 + 1e-9):
+        # it stops within this step, on the target (the last step of the braking)
+        d.position, d.velocity = target, 0.0
+        return True
     else:
-        if speed <= c and abs(err) <= 0.5 * speed * dt + 1e-15:
-            # it stops within this step, on the target (the last step of the braking)
-            d.position, d.velocity, d.acceleration = target, 0.0, 0.0
-            return True
-        if speed > v_max:
-            new, a = max(v_max, speed - c), -decel
-        elif speed + accel * dt <= v_max:
-            new, a = speed + accel * dt, accel
-        else:
-            new, a = v_max, 0.0 if speed == v_max else (v_max - speed) / dt
+        new = max(v_max, speed - c) if speed > v_max else min(speed + accel * dt, v_max)
         # the largest speed with new^2 / (2 decel) <= |err| - (speed + new) dt / 2
         bound = 0.5 * (math.sqrt(max(c * c + 8.0 * decel * abs(err) - 4.0 * c * speed, 0.0))
                        - c)
         if new > bound:
             new = max(bound, speed - c)
-            a = -decel if new == speed - c else (new - speed) / dt
     v_new = direction * new
     d.position += 0.5 * (v + v_new) * dt
     d.velocity = v_new
-    d.acceleration = direction * a
     if (target - d.position) * direction < 0.0 and abs(v_new) <= 2.0 * c:
-        d.position, d.velocity, d.acceleration = target, 0.0, 0.0  # passed it at a crawl
+        d.position, d.velocity = target, 0.0  # passed it at a crawl
         return True
     return False

@@ -30,7 +30,7 @@ def test_a_switch_mid_move_starts_the_new_mode_at_rest_where_the_joint_is():
     rig.run(ticks=1)
     at_switch = d.position
     assert d.mode == 8
-    assert d.demand.velocity == 0.0 and d.demand.acceleration == 0.0
+    assert d.demand.velocity == 0.0
     assert d.demand.position == pytest.approx(at_switch, abs=2e-3)
     rig.run(0.5)  # CSP with no SYNC yet: holds there
     assert d.position == pytest.approx(at_switch, abs=5e-3)
@@ -97,7 +97,7 @@ def test_halt_with_the_current_limit_ramp_stops_the_demand_at_once():
     rig.master.sdo[0x6040].raw = 0x11F  # halt
     at_halt = d.position
     rig.run(ticks=1)
-    assert d.demand.velocity == 0.0 and d.demand.acceleration == 0.0
+    assert d.demand.velocity == 0.0
     assert d.demand.position == pytest.approx(at_halt, abs=1e-3)  # held from where it was
     rig.run(0.5)
     assert d.statusword & 0x0400  # halted: target reached = standing still

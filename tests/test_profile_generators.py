@@ -1,8 +1,9 @@
 """The drive's motion generators (firmware_model/profile.py) tested directly against the
 trapezoid they promise: exact first steps, limits never exceeded, braking at exactly the
-deceleration, arrival with no overshoot, mirror symmetry, and the stop ramp's exact stopping
-point (a mutation run found most of profile_step reachable only through whole-drive tests
-that could not tell a wrong ramp from a right one)."""
+deceleration, arrival on the analytic tick with no overshoot and no jump, mirror symmetry, a
+passed target approached again, and the stop ramp's exact stopping point (a mutation run found
+most of profile_step reachable only through whole-drive tests that could not tell a wrong ramp
+from a right one). The acceleration is read from the velocity, step to step."""
 
 from __future__ import annotations
 
@@ -20,47 +21,59 @@ V_MAX, ACCEL, DECEL = 0.4, 0.5, 0.8  # all below 1: a limit taken as 1 shows
 
 
 def run(d: Demand, target: float, v_max=V_MAX, accel=ACCEL, decel=DECEL, limit=20_000):
-    """Steps until arrival: the list of (position, velocity, acceleration) after each."""
-    out = []
+    """Steps until arrival: the list of (position, velocity) after each, the start first."""
+    out = [(d.position, d.velocity)]
     for _ in range(limit):
         done = profile_step(d, target, v_max, accel, decel, DT)
-        out.append((d.position, d.velocity, d.acceleration))
+        out.append((d.position, d.velocity))
         if done:
             return out
     raise AssertionError("never arrived")
 
 
+def accelerations(steps) -> list[float]:
+    return [(b[1] - a[1]) / DT for a, b in itertools.pairwise(steps)]
+
+
+def assert_no_jump(steps) -> None:
+    """Each step moves at most what its velocities cover (the landing step: half of it)."""
+    for (p0, v0), (p1, v1) in itertools.pairwise(steps):
+        assert abs(p1 - p0) <= max(abs(v0), abs(v1)) * DT * (1 + 1e-9) + 1e-15, (p0, v0, p1)
+
+
 def test_the_first_step_from_rest_accelerates_at_accel_exactly():
     d = Demand(0.0)
     assert profile_step(d, 1.0, V_MAX, ACCEL, DECEL, DT) is False
-    assert d.acceleration == ACCEL
     assert d.velocity == pytest.approx(ACCEL * DT, rel=1e-12)
     assert d.position == pytest.approx(0.5 * ACCEL * DT * DT, rel=1e-12)
 
 
-def test_a_move_from_rest_is_the_trapezoid():
+def test_a_move_from_rest_is_the_trapezoid_and_arrives_on_the_analytic_tick():
     dist = 1.0
     steps = run(Demand(0.0), dist)
     t_total = dist / V_MAX + V_MAX / (2 * ACCEL) + V_MAX / (2 * DECEL)
-    assert len(steps) * DT == pytest.approx(t_total, abs=1.5 * DT)
-    assert steps[-1] == (dist, 0.0, 0.0)
-    positions = [p for p, _, _ in steps]
+    assert len(steps) - 1 == round(t_total / DT)  # 3150 ticks, the last one lands
+    assert steps[-1] == (dist, 0.0)
+    assert steps[-2][0] < dist  # it arrived on the tick that landed it, not a tick later
+    positions = [p for p, _ in steps]
     assert all(b >= a for a, b in itertools.pairwise(positions))  # monotonic: no overshoot
     assert max(positions) <= dist
-    velocities = [v for _, v, _ in steps]
+    assert_no_jump(steps)
+    velocities = [v for _, v in steps]
     assert max(velocities) == pytest.approx(V_MAX, rel=1e-12)
     assert all(v <= V_MAX * (1 + 1e-12) for v in velocities)
+    acc = accelerations(steps)
     n_acc = round(V_MAX / ACCEL / DT)
-    assert all(a == ACCEL for _, _, a in steps[: n_acc - 1])
-    cruise = [a for _, v, a in steps if v == pytest.approx(V_MAX, rel=1e-12)]
-    assert len(cruise) > 1000 and all(abs(a) < 1e-6 for a in cruise[1:])
+    assert all(a == pytest.approx(ACCEL, rel=1e-9) for a in acc[:n_acc])
+    cruise = [a for a, (_, v) in zip(acc, steps[1:], strict=True) if v == V_MAX]
+    assert len(cruise) > 1000 and all(a == 0.0 for a in cruise[1:])
     n_dec = round(V_MAX / DECEL / DT)
-    braking = [a for _, _, a in steps[-n_dec + 1:-1]]
-    assert braking and all(a == pytest.approx(-DECEL, rel=1e-9) for a in braking), braking[:5]
+    braking = acc[-n_dec:]
+    assert all(a == pytest.approx(-DECEL, rel=1e-6) for a in braking), braking[:5]
     # the analytic trapezoid, within what one step of timing can move it
     t1, t3 = V_MAX / ACCEL, t_total - V_MAX / DECEL
     for k in range(0, len(steps), 97):
-        t = (k + 1) * DT
+        t = k * DT
         if t < t1:
             ref = 0.5 * ACCEL * t * t
         elif t < t3:
@@ -74,61 +87,65 @@ def test_a_move_in_the_negative_direction_is_the_mirror_image():
     up = run(Demand(0.25), 1.25)
     down = run(Demand(-0.25), -1.25)
     assert len(up) == len(down)
-    for (p, v, a), (q, w, b) in zip(up, down, strict=True):
+    for (p, v), (q, w) in zip(up, down, strict=True):
         assert q == pytest.approx(-p, abs=1e-12) and w == pytest.approx(-v, abs=1e-12)
-        assert b == pytest.approx(-a, abs=1e-9)
 
 
 def test_moving_away_from_the_target_brakes_at_decel_first():
     d = Demand(0.0, velocity=-0.3)
     profile_step(d, 1.0, V_MAX, ACCEL, DECEL, DT)
-    assert d.acceleration == DECEL  # not ACCEL: braking is the deceleration's job
-    assert d.velocity == pytest.approx(-0.3 + DECEL * DT, rel=1e-12)
+    assert d.velocity == pytest.approx(-0.3 + DECEL * DT, rel=1e-12)  # not ACCEL: braking
     steps = run(d, 1.0)
-    assert min(p for p, _, _ in steps) == pytest.approx(-0.3 ** 2 / (2 * DECEL), abs=1e-3)
-    assert steps[-1] == (1.0, 0.0, 0.0)
+    assert min(p for p, _ in steps) == pytest.approx(-0.3 ** 2 / (2 * DECEL), abs=1e-3)
+    assert steps[-1] == (1.0, 0.0)
 
 
-def test_at_the_target_but_moving_it_brakes_and_comes_back():
-    d = Demand(0.5, velocity=0.2)
+@pytest.mark.parametrize("v0", [0.2, -0.2])
+def test_at_the_target_but_moving_it_brakes_and_comes_back(v0):
+    d = Demand(0.5, velocity=v0)
     profile_step(d, 0.5, V_MAX, ACCEL, DECEL, DT)
-    assert d.acceleration == -DECEL and d.velocity == pytest.approx(0.2 - DECEL * DT)
+    assert d.velocity == pytest.approx(v0 - math.copysign(DECEL * DT, v0))
     steps = run(d, 0.5)
-    assert max(p for p, _, _ in steps) == pytest.approx(0.5 + 0.2 ** 2 / (2 * DECEL), abs=1e-3)
-    assert steps[-1] == (0.5, 0.0, 0.0)
-    negative = Demand(0.5, velocity=-0.2)
-    profile_step(negative, 0.5, V_MAX, ACCEL, DECEL, DT)
-    assert negative.acceleration == DECEL
+    far = max(abs(p - 0.5) for p, _ in steps)
+    assert far == pytest.approx(0.2 ** 2 / (2 * DECEL), abs=1e-3)
+    assert steps[-1] == (0.5, 0.0)
+
+
+def test_a_target_moved_closer_than_the_stopping_distance_is_passed_and_approached_again():
+    steps = run(Demand(0.0, velocity=V_MAX), 0.01)  # stopping distance 0.1
+    assert max(p for p, _ in steps) == pytest.approx(V_MAX ** 2 / (2 * DECEL), abs=2e-3)
+    assert steps[-1] == (0.01, 0.0)
+    assert_no_jump(steps)
 
 
 def test_at_rest_on_the_target_it_has_arrived():
-    d = Demand(0.7, velocity=0.0, acceleration=0.3)
+    d = Demand(0.7, velocity=0.0)
     assert profile_step(d, 0.7, V_MAX, ACCEL, DECEL, DT) is True
-    assert (d.position, d.velocity, d.acceleration) == (0.7, 0.0, 0.0)
-    d = Demand(0.7 + 5e-13, velocity=5e-13, acceleration=0.3)
+    assert (d.position, d.velocity) == (0.7, 0.0)
+    d = Demand(0.7 + 5e-13, velocity=5e-13)
     assert profile_step(d, 0.7, V_MAX, ACCEL, DECEL, DT) is True
-    assert (d.position, d.velocity, d.acceleration) == (0.7, 0.0, 0.0)
+    assert (d.position, d.velocity) == (0.7, 0.0)
 
 
 def test_faster_than_v_max_toward_a_far_target_it_slows_to_v_max_at_decel():
     """0x6081 lowered mid-move: the speed comes down at the deceleration, not in one step."""
     d = Demand(0.0, velocity=0.6)
     profile_step(d, 100.0, V_MAX, ACCEL, DECEL, DT)
-    assert d.acceleration == -DECEL and d.velocity == pytest.approx(0.6 - DECEL * DT)
-    d = Demand(0.0, velocity=0.6)
+    assert d.velocity == pytest.approx(0.6 - DECEL * DT)
     for _ in range(round(0.2 / (DECEL * DT)) + 5):
         profile_step(d, 100.0, V_MAX, ACCEL, DECEL, DT)
-    assert d.velocity == V_MAX and d.acceleration == 0.0
+    assert d.velocity == V_MAX
 
 
 def test_never_faster_than_what_can_still_stop_in_the_distance_left():
     """A high acceleration with a low deceleration: without the stopping-speed bound every
     step would overshoot."""
     steps = run(Demand(0.0), 0.01, v_max=10.0, accel=100.0, decel=1.0)
-    for p, v, _ in steps[:-1]:  # after each step, it can still stop in the distance left
+    for p, v in steps[:-1]:  # after each step, it can still stop in the distance left
         assert v * v / (2 * 1.0) <= 0.01 - p + 1e-15
-    assert max(p for p, _, _ in steps) <= 0.01
-    assert steps[-1] == (0.01, 0.0, 0.0)
+    assert max(p for p, _ in steps) <= 0.01
+    assert steps[-1] == (0.01, 0.0)
+    assert_no_jump(steps)
 
 
 def test_degenerate_limits_are_taken_as_tiny_not_as_one():
@@ -146,25 +163,27 @@ def test_degenerate_limits_are_taken_as_tiny_not_as_one():
 def test_any_move_arrives_exactly_within_its_limits(p0, target, v0, v_max, accel, decel):
     d = Demand(p0, velocity=v0)
     steps = run(d, target, v_max, accel, decel, limit=200_000)
-    assert steps[-1] == (target, 0.0, 0.0)
-    for _, v, _ in steps:
+    assert steps[-1] == (target, 0.0)
+    for _, v in steps:
         assert abs(v) <= max(v_max, abs(v0)) * (1 + 1e-9)
-    # once moving toward the target at or below v_max, it never passes it by more than a step
     lo, hi = min(p0, target), max(p0, target)
     overshoot = v0 * v0 / (2 * decel) + 2 * max(v_max, abs(v0)) * DT
-    assert all(lo - overshoot <= p <= hi + overshoot for p, _, _ in steps)
+    assert all(lo - overshoot <= p <= hi + overshoot for p, _ in steps)
+    assert_no_jump(steps)
+    for a in accelerations(steps):  # never harder than the larger limit (plus rounding)
+        assert abs(a) <= max(accel, decel) * (1 + 1e-6) + 1e-6
 
 
 # ---- the stop ramp ----------------------------------------------------------------------------
 def test_a_ramp_step_decelerates_exactly():
     d = Demand(1.0, velocity=0.5)
     assert ramp_to_standstill(d, 2.0, DT) is False
-    assert d.acceleration == -2.0
     assert d.velocity == pytest.approx(0.5 - 2.0 * DT, rel=1e-12)
     assert d.position == pytest.approx(1.0 + 0.5 * DT - 0.5 * 2.0 * DT * DT, rel=1e-12)
     d = Demand(1.0, velocity=-0.5)
     ramp_to_standstill(d, 2.0, DT)
-    assert d.acceleration == 2.0 and d.velocity == pytest.approx(-0.5 + 2.0 * DT)
+    assert d.velocity == pytest.approx(-0.5 + 2.0 * DT)
+    assert d.position == pytest.approx(1.0 - 0.5 * DT + 0.5 * 2.0 * DT * DT, rel=1e-12)
 
 
 def test_a_ramp_ends_at_the_exact_stopping_point():
@@ -174,23 +193,23 @@ def test_a_ramp_ends_at_the_exact_stopping_point():
         n += 1
     assert n == math.floor(0.3 / (1.5 * DT) - 1e-9)
     assert d.position == pytest.approx(0.3 ** 2 / (2 * 1.5), abs=1e-12)
-    assert (d.velocity, d.acceleration) == (0.0, 0.0)
+    assert d.velocity == 0.0
     # the step that stops inside itself lands at the stopping point of its own velocity
-    d = Demand(2.0, velocity=-0.001, acceleration=-1.0)
+    d = Demand(2.0, velocity=-0.001)
     assert ramp_to_standstill(d, 1.5, DT) is True
     assert d.position == pytest.approx(2.0 - 0.001 ** 2 / 3.0, abs=1e-15)
-    assert (d.velocity, d.acceleration) == (0.0, 0.0)
+    assert d.velocity == 0.0
     d = Demand(2.0, velocity=1.5 * DT)  # exactly one step's worth: stops in this step
     assert ramp_to_standstill(d, 1.5, DT) is True
     assert d.position == pytest.approx(2.0 + (1.5 * DT) ** 2 / 3.0, abs=1e-15)
 
 
 def test_standing_still_or_no_deceleration_stops_at_once():
-    d = Demand(3.0, velocity=0.0, acceleration=0.7)
+    d = Demand(3.0, velocity=0.0)
     assert ramp_to_standstill(d, 1.0, DT) is True
-    assert (d.position, d.velocity, d.acceleration) == (3.0, 0.0, 0.0)
-    d = Demand(3.0, velocity=0.4, acceleration=0.7)
+    assert (d.position, d.velocity) == (3.0, 0.0)
+    d = Demand(3.0, velocity=0.4)
     assert ramp_to_standstill(d, 0.0, DT) is True
-    assert (d.position, d.velocity, d.acceleration) == (3.0, 0.0, 0.0)
-    d = Demand(3.0, velocity=0.4, acceleration=0.7)
+    assert (d.position, d.velocity) == (3.0, 0.0)
+    d = Demand(3.0, velocity=0.4)
     assert ramp_to_standstill(d, -1.0, DT) is True and d.velocity == 0.0
