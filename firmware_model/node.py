@@ -412,6 +412,7 @@ class ServoNode:
 
         # command objects of the drive
         def controlword(sub: int, v: int) -> None:
+            node._sync_params()  # a set point takes the limits written just before it
             node.drive.write_controlword(v)
 
         def mode(sub: int, v: int) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import struct
 
+import can
 import pytest
 
 from firmware_model.cia402 import State
@@ -107,3 +108,30 @@ def test_heartbeat_lost_while_already_faulted_is_one_emcy_and_no_second_fault():
     assert emcys(rig, k) == [(0x8130, 0x11 | 0x08)]  # one EMCY (+ temperature, still set)
     assert rig.drive.fault_codes == [0x4310, 0x8130]  # recorded, no second transition
     assert rig.drive.sm.state == State.FAULT
+
+
+def test_after_each_kind_of_error_reset_the_next_emcy_still_goes_out():
+    """The error reset (0x0000) stamps the EMCY producer's inhibit clock like any EMCY: the
+    next error after it must go out (heartbeat back, CAN error active again, fault reset)."""
+    rig = watched(0)
+    k = len(rig.link.frames)
+    rig.run(0.2)  # lost
+    rig.link.deliver(MASTER_HB, b"\x05")  # back: error reset
+    rig.run(0.01)
+    rig.run(0.2)  # lost again
+    assert [c for c, _ in emcys(rig, k)] == [0x8130, 0x0000, 0x8130]
+    rig = make_rig()
+    k = len(rig.link.frames)
+    for state in (can.BusState.PASSIVE, can.BusState.ACTIVE, can.BusState.PASSIVE):
+        rig.node.can_state_changed(state)
+    assert [c for c, _ in emcys(rig, k)] == [0x8120, 0x0000, 0x8120]
+    rig = make_rig()
+    rig.master.sdo[0x2700].raw = 0x4310
+    rig.run(ticks=2)
+    rig.master.sdo[0x2700].raw = 0
+    k = len(rig.link.frames)
+    rig.cw(0x00)
+    rig.cw(0x80)  # fault reset: error reset
+    rig.master.sdo[0x2700].raw = 0x4310
+    rig.run(ticks=2)
+    assert [c for c, _ in emcys(rig, k)] == [0x0000, 0x4310]
