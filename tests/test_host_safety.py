@@ -107,10 +107,14 @@ def test_a_drive_that_reboots_and_refuses_its_configuration_ends_the_device(monk
         robot.clock.sleep(0.3)
         node4 = robot.arm.nodes[3]
 
-        def refuse(sub, value):  # a drive that came back wrong
-            raise SdoAbortedError(0x06040041)
+        mapping = node4.store._handlers[0x1A00]
 
-        monkeypatch.setitem(node4.store._handlers, (0x1A00, 1), refuse)
+        def refuse(sub, value):  # a drive that came back wrong: it refuses TPDO1's entry 1
+            if sub == 1:
+                raise SdoAbortedError(0x06040041)
+            mapping(sub, value)
+
+        monkeypatch.setitem(node4.store._handlers, 0x1A00, refuse)
         robot.master.nmt(0x81, 4)  # node 4 resets (a power glitch, say)
         rt.wait(device, 3.0)
         status = device.status()
