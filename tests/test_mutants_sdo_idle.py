@@ -121,3 +121,23 @@ def test_after_a_toggle_error_the_transfer_is_over(rig):
     got = segmented(rig, 0x2100, bytes(64), toggle_error_at=2)
     assert got == [abort_frame(0x2100, 0, 0x05030000)]
     stays_idle(rig)
+
+
+def test_a_segmented_download_shorter_than_announced_is_refused_whatever_its_last_length(rig):
+    """96 bytes (three valid table records) under an announced 128: the last segment carries 5
+    bytes (n = 2, bit 1 of its command clear); only bit 0 marks it last, and the size check
+    must still see the shortfall (the table alone would take three records)."""
+    from firmware_model.segments import LocationSegment, encode_location_table
+
+    table = encode_location_table([LocationSegment.rest_to_rest(0.0, 0.1, 100)] * 3)
+    assert len(table) == 96
+    assert exchange(rig, struct.pack("<BHBI", 0x21, 0x2100, 0, 128))[0][0] == 0x60
+    toggle, got = 0, []
+    for k in range(0, 96, 7):
+        chunk = table[k:k + 7]
+        last = k + 7 >= 96
+        got = exchange(rig, bytes([toggle | (7 - len(chunk)) << 1 | (0x01 if last else 0)])
+                       + chunk + bytes(7 - len(chunk)))
+        toggle ^= 0x10
+    assert got == [abort_frame(0x2100, 0, 0x06070010)]
+    assert rig.drive.location_table == ()
