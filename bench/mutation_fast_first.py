@@ -3,6 +3,8 @@
 * It narrows the collection to the test files the target names (``mutation_selection.json``,
   globs): mutmut is configured with all of ``tests/``, so adding a test file does not change
   mutmut's configuration (which would make it throw away every verdict).
+* It makes hypothesis deterministic (derandomized, no example database), so a verdict does
+  not depend on which examples a run happened to draw.
 * It runs a mutant's tests fastest first, by the durations mutmut measured, so that with
   ``-x`` a killed mutant costs its cheapest failing test instead of whatever the file order
   put first. Survivors cost the same either way; most mutants die, and the slow tests
@@ -17,6 +19,18 @@ from pathlib import Path
 
 _STATS = Path("mutmut-stats.json")
 _SELECTION = Path("mutation_selection.json")
+
+
+def pytest_configure(config) -> None:
+    """Hypothesis tests draw the same examples in every run of every mutant (by default each
+    run draws new ones, so a mutant a random example happened to catch once would be "killed"
+    in one run and "survive" the next)."""
+    try:
+        from hypothesis import settings
+    except ImportError:
+        return
+    settings.register_profile("mutation", derandomize=True, database=None)
+    settings.load_profile("mutation")
 
 
 def pytest_collection_modifyitems(session, config, items) -> None:

@@ -65,10 +65,6 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
     c = decel * dt  # the speed one step of braking takes off
     if speed < 0.0:
         new = speed + c  # moving away: brake first
-    elif speed <= c * (1.0 + 1e-9) and abs(err) <= 0.5 * speed * dt * (1.0 + 1e-9):
-        # it stops within this step, on the target (the last step of the braking)
-        d.position, d.velocity = target, 0.0
-        return True
     else:
         new = max(v_max, speed - c) if speed > v_max else min(speed + accel * dt, v_max)
         # the largest speed with new^2 / (2 decel) <= |err| - (speed + new) dt / 2
