@@ -24,9 +24,9 @@ def outputs(d) -> tuple:
             d.target_reached, d.internal_limit)
 
 
-@settings(max_examples=25, deadline=None)
-@given(seq=events, gravity=st.floats(0.0, 4.0))
-def test_the_shortcut_gives_what_the_general_path_gives(seq, gravity):
+def compare(seq, gravity: float) -> int:
+    """Run both drives through ``seq``, asserting equal outputs on every tick; the number
+    of ticks the first one took the shortcut."""
     fast, slow = (make_rig(gravity=gravity, pendulum=False) for _ in range(2))
     for rig in (fast, slow):
         rig.enable(mode=8)
@@ -52,4 +52,18 @@ def test_the_shortcut_gives_what_the_general_path_gives(seq, gravity):
             fast.run(ticks=1)
             slow.run(ticks=1)
             assert outputs(fast.drive) == outputs(slow.drive)
-    assert took_shortcut > 0  # the comparison covered the shortcut
+    return took_shortcut
+
+
+@settings(max_examples=25, deadline=None)
+@given(seq=events, gravity=st.floats(0.0, 4.0))
+def test_the_shortcut_gives_what_the_general_path_gives(seq, gravity):
+    compare(seq, gravity)
+
+
+def test_the_comparison_covers_the_shortcut():
+    """(A random sequence may halt at once and never reach steady CSP, so coverage is
+    asserted on one that moves, with every kind of event on the way.)"""
+    seq = [(0.002, None), (0.002, "rewrite"), (0.002, "offset"), (0.0, "halt"),
+           (0.001, "release"), (0.002, None), (-0.003, None)]
+    assert compare(seq, 2.0) > 30
