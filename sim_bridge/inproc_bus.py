@@ -87,7 +87,7 @@ class VirtualCanChannel(ErrorStates):
         self._load_since_ns = 0
         self._delivering = False
         self._flushing = False
-        self._background = 0  # connections made with background=True (see flush)
+        self._background = False  # a connection made with background=True is on (see flush)
         self._ns_cache: dict[tuple, int] = {}
         self._next: tuple | None = None  # arbitration result, until it changes
         self._nfaults = 0  # len(faults) when _next was computed: a new rule invalidates it
@@ -220,6 +220,10 @@ class VirtualCanChannel(ErrorStates):
                 self._deliver_next()
         finally:
             self._flushing = False
+
+    def _rewire(self) -> None:
+        super()._rewire()
+        self._background = any(b.background for b in self.buses)
 
     def _only_background_waits(self) -> bool:
         """Every pending frame is a background connection's (``background=True``: a traffic
@@ -370,7 +374,6 @@ class InProcessBus(can.BusABC):
         self.tx_pending = 0
         self.channel_info = f"in-process CAN channel {channel!r}"
         self.wire = get_channel(str(channel), bitrate)
-        self.wire._background += background
         self.receive_own_messages = receive_own_messages
         self.receive_error_frames = receive_error_frames
         self._queue: deque[can.Message] = deque()
@@ -442,7 +445,6 @@ class InProcessBus(can.BusABC):
     def shutdown(self) -> None:
         if self in self.wire.buses:
             self.wire.buses.remove(self)
-            self.wire._background -= self.background
             self.wire._rewire()
         super().shutdown()
 
