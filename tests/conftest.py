@@ -3,6 +3,7 @@ virtual time (no threads, no sleeping)."""
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 
 import canopen
@@ -41,6 +42,10 @@ class Rig:
             self.cw(word)
         self.run(0.1)  # brake release delay
 
+    def counts(self, value: float) -> int:
+        """``value`` (joint unit) in the drive's position counts (0x2010:01)."""
+        return round(value * self.drive.params.counts_per_unit)
+
     def abort_code(self, index: int, sub: int, value) -> int:
         with pytest.raises(canopen.SdoAbortedError) as err:
             var = self.master.sdo[index] if sub is None else self.master.sdo[index][sub]
@@ -49,9 +54,10 @@ class Rig:
 
 
 def make_rig(gravity: float = 0.0, node_id: int = NODE_ID, *,
-             profile: DriveProfile = FULL_PROFILE, **joint_kw) -> Rig:
-    """A drive of ``profile`` on a rigid joint, and a master that loads the profile's EDS."""
-    joint = RigidJoint(gravity_torque=gravity, **joint_kw)
+             profile: DriveProfile = FULL_PROFILE, port=None, **joint_kw) -> Rig:
+    """A drive of ``profile`` on a rigid joint (or on ``port``, a joint port with a
+    ``step(dt)``), and a master that loads the profile's EDS."""
+    joint = port if port is not None else RigidJoint(gravity_torque=gravity, **joint_kw)
     node = ServoNode(node_id, joint, profile=profile)
     link = VirtualLink([node], joint.step)
     master = link.add_master(node_id, profile.eds)
@@ -63,3 +69,36 @@ def make_rig(gravity: float = 0.0, node_id: int = NODE_ID, *,
 @pytest.fixture
 def rig() -> Rig:
     return make_rig()
+
+
+class SlippingJoint:
+    """A joint port that never comes to standstill (the load drives it on at 0.5 unit/s,
+    whatever the motor does): for stops that can only end by their time-out."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def position(self) -> float:
+        return 0.5 * self.t
+
+    def velocity(self) -> float:
+        return 0.5
+
+    def set_torque(self, torque: float) -> None:
+        pass
+
+    def set_brake(self, engaged: bool) -> None:
+        pass
+
+    def step(self, dt: float) -> None:
+        self.t += dt
+
+
+def sent(rig: Rig, can_id: int, since: int = 0) -> list[bytes]:
+    """The data of every frame with ``can_id`` on the rig's link from frame ``since`` on."""
+    return [d for _, c, d in rig.link.frames[since:] if c == can_id]
+
+
+def emcys(rig: Rig, since: int = 0) -> list[tuple[int, int]]:
+    """(error code, error register) of each EMCY the rig's drive sent from frame ``since``."""
+    return [struct.unpack_from("<HB", d) for d in sent(rig, 0x80 + rig.node.id, since)]

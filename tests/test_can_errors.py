@@ -23,7 +23,6 @@ from hal_hil.testing import CandumpLog
 from sim_bridge import can_errors as ce
 from sim_bridge.can_errors import FaultConfinement
 from sim_bridge.inproc_bus import FaultRule, InProcessBus, remove_channel
-from tests.conftest import NODE_ID
 
 ACTIVE, PASSIVE, BUS_OFF = can.BusState.ACTIVE, can.BusState.PASSIVE, can.BusState.ERROR
 
@@ -249,10 +248,6 @@ def test_runs_with_errors_are_deterministic():
 
 
 # ---- the drive's reaction ----------------------------------------------------------------------
-def emcys(rig) -> list[tuple[int, int]]:
-    return [struct.unpack_from("<HB", d) for d in rig.link.frames_with_id(0x80 + NODE_ID)]
-
-
 # (the node's reaction to each error state, per 0x6007 and with its EMCYs, is driven directly in
 # tests/test_mutants_node_power_and_can.py)
 

@@ -14,10 +14,6 @@ from tests.conftest import make_rig
 T = 0.010  # 0x60C2 default: 10 x 10^-3 s
 
 
-def counts(rig, rad: float) -> int:
-    return round(rad * rig.drive.params.counts_per_unit)
-
-
 def hermite(p0: float, v0: float, p1: float, s: float) -> tuple[float, float]:
     m0, m1 = v0 * T, p1 - p0
     h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
@@ -36,8 +32,8 @@ def test_the_demand_is_the_hermite_cubic_between_syncs_and_holds_when_one_is_lat
     ticks = round(T / (d.dt_us * 1e-6))
     p0, v0 = d.position, 0.0  # the first SYNC starts from the actual position, at rest
     for target in targets:
-        rig.master.sdo[0x607A].raw = counts(rig, target)
-        p1 = counts(rig, target) / d.params.counts_per_unit
+        rig.master.sdo[0x607A].raw = rig.counts(target)
+        p1 = rig.counts(target) / d.params.counts_per_unit
         rig.link.sync()
         for k in range(1, ticks + 1):
             rig.run(ticks=1)
@@ -55,7 +51,7 @@ def test_actual_values_read_during_steady_csp_are_the_servos():
     rig.enable(mode=8)
     d = rig.drive
     for i in range(30):
-        rig.master.sdo[0x607A].raw = counts(rig, 0.002 * i)
+        rig.master.sdo[0x607A].raw = rig.counts(0.002 * i)
         rig.link.sync()
         rig.run(T)
     torque = rig.master.sdo[0x6077].raw

@@ -11,17 +11,13 @@ import pytest
 from firmware_model.cia402 import State
 from firmware_model.drive import SEG_START, JointStatus
 from firmware_model.segments import LocationSegment
-from tests.conftest import make_rig
-
-
-def counts(rig, rad: float) -> int:
-    return round(rad * rig.drive.params.counts_per_unit)
+from tests.conftest import SlippingJoint, make_rig
 
 
 def test_a_switch_mid_move_starts_the_new_mode_at_rest_where_the_joint_is():
     rig = make_rig()
     rig.enable(mode=1)
-    rig.master.sdo[0x607A].raw = counts(rig, 1.0)
+    rig.master.sdo[0x607A].raw = rig.counts(1.0)
     rig.cw(0x1F)  # new set point
     rig.run(0.3)
     d = rig.drive
@@ -50,7 +46,7 @@ def test_a_switch_back_to_csp_does_not_interpolate_toward_a_stale_target():
     d = rig.drive
     rig.master.sdo[0x6060].raw = 1
     rig.run(ticks=1)
-    rig.master.sdo[0x607A].raw = counts(rig, 0.5)  # written in PP, without a new set point
+    rig.master.sdo[0x607A].raw = rig.counts(0.5)  # written in PP, without a new set point
     rig.master.sdo[0x6060].raw = 8
     rig.run(0.2)  # no SYNC: CSP has nothing latched, so it holds
     assert d.position == pytest.approx(0.0, abs=1e-3)
@@ -90,7 +86,7 @@ def test_halt_with_the_current_limit_ramp_stops_the_demand_at_once():
     rig = make_rig()
     rig.master.sdo[0x605D].raw = 3
     rig.enable(mode=1)
-    rig.master.sdo[0x607A].raw = counts(rig, 1.0)
+    rig.master.sdo[0x607A].raw = rig.counts(1.0)
     rig.cw(0x1F)
     rig.run(0.3)
     d = rig.drive
@@ -105,46 +101,15 @@ def test_halt_with_the_current_limit_ramp_stops_the_demand_at_once():
     assert d.velocity == pytest.approx(0.0, abs=d.params.standstill_velocity)
 
 
-class Slipping:
-    """A joint that never comes to standstill (the load drives it): its encoder runs on."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def position(self) -> float:
-        self.t += 0.001
-        return 0.5 * self.t
-
-    def velocity(self) -> float:
-        return 0.5
-
-    def set_torque(self, torque: float) -> None:
-        pass
-
-    def set_brake(self, engaged: bool) -> None:
-        pass
-
-
 def test_a_stop_that_never_reaches_standstill_ends_by_the_stop_timeout():
-    from firmware_model import ServoNode
-    from sim_bridge.virtual_link import VirtualLink
-
-    port = Slipping()
-    node = ServoNode(3, port)
-    link = VirtualLink([node], lambda dt: None)
-    master = link.add_master(3, node.profile.eds)
-    link.power_on()
-    link.run(ticks=1)
-    master.sdo[0x6065].raw = 2**31 - 1  # no following-error fault: only the stop is timed
-    master.sdo[0x2611].raw = 300  # 0.3 s stop time-out (ms)
-    for word in (0x06, 0x07, 0x0F):
-        master.sdo[0x6040].raw = word
-        link.run(ticks=1)
-    link.run(0.1)
-    d = node.drive
+    rig = make_rig(port=SlippingJoint())
+    rig.master.sdo[0x6065].raw = 2**31 - 1  # no following-error fault: only the stop is timed
+    rig.master.sdo[0x2611].raw = 300  # 0.3 s stop time-out (ms)
+    rig.enable()
+    d = rig.drive
     assert d.sm.state == State.OPERATION_ENABLED
-    master.sdo[0x6040].raw = 0x02  # quick stop: ramp, then wait for standstill or time-out
-    link.run(0.25)
+    rig.master.sdo[0x6040].raw = 0x02  # quick stop: ramp, then wait for standstill or time-out
+    rig.run(0.25)
     assert d.sm.state == State.QUICK_STOP_ACTIVE
-    link.run(0.1)
+    rig.run(0.1)
     assert d.sm.state == State.SWITCH_ON_DISABLED

@@ -13,7 +13,7 @@ from firmware_model.cia402 import State
 from firmware_model.drive import SEG_START, SEG_STOP
 from firmware_model.segments import InertiaControl, InertiaSegment, LocationSegment
 from firmware_model.servo import ServoGains
-from tests.conftest import make_rig
+from tests.conftest import SlippingJoint, make_rig
 
 MOVE = LocationSegment.rest_to_rest(0.0, 0.02, 100)
 
@@ -61,28 +61,16 @@ def test_the_servo_runs_in_drive_and_nodrive_and_not_in_free_or_force():
 
 def slipping_segment_rig():
     """A segment move on a joint that never comes to standstill."""
-    from firmware_model import ServoNode
-    from sim_bridge.virtual_link import VirtualLink
-    from tests.test_mutants_drive_modes import Slipping
-
-    node = ServoNode(3, Slipping())
-    link = VirtualLink([node], lambda dt: None)
-    master = link.add_master(3, node.profile.eds)
-    link.power_on()
-    link.run(ticks=1)
-    master.sdo[0x6065].raw = 2**31 - 1
-    master.sdo[0x2611].raw = 300  # ms
-    master.sdo[0x6060].raw = -1
-    for word in (0x06, 0x07, 0x0F):
-        master.sdo[0x6040].raw = word
-        link.run(ticks=1)
-    link.run(0.1)
-    d = node.drive
+    rig = make_rig(port=SlippingJoint())
+    rig.master.sdo[0x6065].raw = 2**31 - 1
+    rig.master.sdo[0x2611].raw = 300  # ms
+    rig.enable(mode=-1)
+    d = rig.drive
     d.load_location_table((LocationSegment.rest_to_rest(0.0, 1.0, 2000),))
     d.segment_control(SEG_START)
-    link.sync()
-    link.run(0.05)
-    return link, d
+    rig.link.sync()
+    rig.run(0.05)
+    return rig.link, d
 
 
 def test_a_segment_stop_that_never_reaches_standstill_parks_at_the_stop_timeout():

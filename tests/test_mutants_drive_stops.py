@@ -15,10 +15,6 @@ from firmware_model.servo import ServoGains
 from tests.conftest import make_rig
 
 
-def counts(rig, rad: float) -> int:
-    return round(rad * rig.drive.params.counts_per_unit)
-
-
 def test_the_brake_phase_of_a_shutdown_holds_still_and_lasts_the_brakes_delay():
     rig = make_rig(gravity=3.0, pendulum=False)
     rig.master.sdo[0x605B].raw = 1  # shutdown with the slow-down ramp, then the brake phase
@@ -41,7 +37,7 @@ def test_a_hard_quick_stop_ends_when_the_joint_stands_still():
     rig = make_rig()
     rig.master.sdo[0x605A].raw = 3  # current limit
     rig.enable(mode=1)
-    rig.master.sdo[0x607A].raw = counts(rig, 2.0)
+    rig.master.sdo[0x607A].raw = rig.counts(2.0)
     rig.cw(0x1F)
     rig.run(1.0)
     d = rig.drive
@@ -63,7 +59,7 @@ def zero_gains():
 
 def test_profile_position_has_no_feed_forward(zero_gains):
     rig, d = zero_gains(1)
-    rig.master.sdo[0x607A].raw = counts(rig, 1.0)
+    rig.master.sdo[0x607A].raw = rig.counts(1.0)
     rig.cw(0x1F)
     for _ in range(20):
         rig.run(ticks=1)

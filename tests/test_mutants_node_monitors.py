@@ -7,21 +7,15 @@ each unchecked)."""
 from __future__ import annotations
 
 import math
-import struct
 
 import can
 import pytest
 
 from firmware_model.cia402 import State
 from firmware_model.node import _int16, _int32
-from tests.conftest import NODE_ID, make_rig
+from tests.conftest import emcys, make_rig
 
-EMCY = 0x80 + NODE_ID
 MASTER_HB = 0x700 + 0x7F  # the master's heartbeat, as the rig's 0x1016 is set below
-
-
-def emcys(rig, since: int = 0) -> list[tuple[int, int]]:
-    return [struct.unpack_from("<HB", d) for _, c, d in rig.link.frames[since:] if c == EMCY]
 
 
 def test_the_integer_clamps_of_live_objects():

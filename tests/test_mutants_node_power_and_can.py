@@ -6,20 +6,13 @@ mutation run's selection reached neither method: its tests run the whole rack)."
 
 from __future__ import annotations
 
-import struct
-
 import can
 import pytest
 
 from firmware_model.cia402 import State
-from tests.conftest import NODE_ID, make_rig
+from tests.conftest import NODE_ID, emcys, make_rig
 
 ACTIVE, PASSIVE, BUS_OFF = can.BusState.ACTIVE, can.BusState.PASSIVE, can.BusState.ERROR
-EMCY = 0x80 + NODE_ID
-
-
-def emcys(rig, since: int = 0) -> list[tuple[int, int]]:
-    return [struct.unpack_from("<HB", d) for _, c, d in rig.link.frames[since:] if c == EMCY]
 
 
 def test_power_loss_drops_the_torque_and_closes_the_brake_at_once_then_boots_again():

@@ -7,14 +7,10 @@ from __future__ import annotations
 
 import struct
 
-from tests.conftest import NODE_ID
+from tests.conftest import NODE_ID, sent
 
 RPDO1, TPDO1, TPDO2, EMCY = 0x200 + NODE_ID, 0x180 + NODE_ID, 0x280 + NODE_ID, 0x80 + NODE_ID
 DISABLED = 0x80000000
-
-
-def sent(rig, can_id: int, since: int) -> list[bytes]:
-    return [d for _, c, d in rig.link.frames[since:] if c == can_id]
 
 
 def remap(rig, comm: int, mapping: int, entries: list[int], trans_type: int | None = None,

@@ -13,12 +13,8 @@ NEW, IMMEDIATE, RELATIVE = 0x10, 0x20, 0x40
 RUN = 0x0F
 
 
-def counts(rig, rad: float) -> int:
-    return round(rad * rig.drive.params.counts_per_unit)
-
-
 def setpoint(rig, rad: float, bits: int = 0) -> None:
-    rig.master.sdo[0x607A].raw = counts(rig, rad)
+    rig.master.sdo[0x607A].raw = rig.counts(rad)
     rig.cw(RUN | NEW | bits)
     rig.cw(RUN | bits & ~NEW)  # bit 4 back to 0: ready for the next
 
@@ -74,7 +70,7 @@ def test_with_change_immediately_the_new_set_point_replaces_the_move(pp):
 
 
 def test_the_target_is_limited_to_0x607d_and_bit_11_says_so_only_beyond_it(pp):
-    lim = counts(pp, 0.3)
+    lim = pp.counts(0.3)
     pp.master.sdo[0x607D][1].raw = -lim
     pp.master.sdo[0x607D][2].raw = lim
     setpoint(pp, 0.3)  # exactly at the limit: not limited

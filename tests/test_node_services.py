@@ -11,13 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from firmware_model.cia402 import State
-from tests.conftest import NODE_ID, make_rig
+from tests.conftest import NODE_ID, make_rig, sent
 
 SDO_RX = 0x600 + NODE_ID
-
-
-def sent(rig, can_id, since=0):
-    return [d for t, c, d in rig.link.frames[since:] if c == can_id]
 
 
 def mark(rig) -> int:
