@@ -12,18 +12,31 @@ the standard streams: hal-sim's logging then writes to a closed file).
 
 Run:  python bench/mutation.py [--target firmware|host] [--only firmware_model/brake.py]
           [--children 2] [--work /tmp/hal-hil-mutation] [--survivors FILE] [--again]
+          [--sample N [--seed S] [--chunk 100]]
 ``--again`` reuses the work directory of an earlier run: the tracked files are copied over it
 and mutmut re-tests only what changed (functions whose code changed; survivors of functions
 that new or edited tests now reach), so killing survivors costs minutes, not the whole run.
 The selection of test files lives in ``mutation_selection.json`` beside the ordering plugin
 (not in mutmut's configuration), so a new test file does not make mutmut start over.
-Takes about a minute per 15 mutants per child on this machine (firmware_model: ~2,600).
+Takes about a minute per 15 mutants per child on this machine for most functions, but the
+functions every test calls (the object dictionary's set-up, the drive's tick) cost up to a
+minute per mutant: all of firmware_model (~4,100 mutants) is several hours of both CPUs.
+
+``--sample N`` (with ``--again``) measures what is left as a random sample instead: the mutants
+not yet checked are shuffled once with ``--seed`` (kept in ``mutation_sample.json`` in the work
+directory, so later runs extend the same sample), and the first N of them are tested, ``--chunk``
+at a time (mutmut runs the names it is given cheapest first, so only whole chunks keep the
+checked part a uniform random sample). The report then adds an estimate of the whole score:
+everything checked, plus the not-yet-checked part at the sample's kill rate, with a 95 %
+(Wilson) interval.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import random
 import shutil
 import subprocess
 import sys
@@ -41,7 +54,11 @@ TARGETS = {
                   "tests/test_edge_cases.py", "tests/test_swing_time.py",
                   "tests/test_sdo_server_robustness.py", "tests/test_plain_drive.py",
                   "tests/test_rack.py", "tests/test_servo_law.py",
-                  "tests/test_profile_generators.py", "tests/test_mutants_*.py"],
+                  "tests/test_profile_generators.py", "tests/test_mutants_*.py",
+                  # 10 of the selection's 45 s, paid again by every survivor; a fuzz that
+                  # asserts only that the node keeps answering (the 1,000,000-frame fuzz
+                  # in bench/ and the hypothesis fuzzers in the selection cover the same)
+                  "!tests/test_node_services.py::test_garbage_frames_do_not_stop_the_node"],
     },
     "host": {
         "source": ["hal_hil/"],
@@ -113,6 +130,57 @@ def results(work: Path) -> dict[str, str]:
     return res
 
 
+def run_mutmut(work: Path, children: int, names: list[str], log_mode: str = "w") -> int:
+    with open(work / "mutmut-run.log", log_mode) as log:  # mutmut's own progress, if asked
+        return subprocess.run([str(MUTMUT), "run", "--max-children", str(children), *names],
+                              cwd=work, stdout=log, stderr=subprocess.STDOUT).returncode
+
+
+def sample_order(work: Path, res: dict[str, str], seed: int) -> list[str]:
+    """The not-yet-checked mutants in one random order, fixed at the first sampled run."""
+    kept = work / "mutation_sample.json"
+    if kept.is_file():
+        return json.loads(kept.read_text())["order"]
+    order = sorted(n for n, s in res.items() if s == "not checked")
+    random.Random(seed).shuffle(order)
+    kept.write_text(json.dumps({"seed": seed, "order": order}))
+    return order
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def estimate(res: dict[str, str], order: list[str], eq: dict[str, str]) -> dict:
+    """The whole score with the unchecked rest of the sampled population at the sample's rate.
+
+    Sampled mutants listed as equivalent leave the sample, and the rest is scaled down by the
+    same fraction (they would be equivalent there too, at the same rate)."""
+    killed = ("killed", "timeout")
+    population = set(order)
+    sample = [n for n in order if res.get(n, "not checked") != "not checked"]
+    scored = [n for n in sample if n not in eq]
+    k = sum(1 for n in scored if res[n] in killed)
+    rest = [n for n in order if res.get(n, "not checked") == "not checked"]
+    rest_scored = len(rest) * (len(scored) / len(sample)) if sample else len(rest)
+    known = [n for n, s in res.items() if s != "not checked" and n not in eq]
+    known_k = sum(1 for n in known if res[n] in killed)
+    total = len(known) + rest_scored
+    lo, hi = wilson(k, len(scored))
+    pct = (lambda rate: round(100 * (known_k + rest_scored * rate) / total, 1)) if total else None
+    return {"population_when_sampled": len(population), "sampled": len(sample),
+            "sample_equivalent": len(sample) - len(scored), "sample_killed": k,
+            "sample_killed_percent": round(100 * k / len(scored), 1) if scored else None,
+            "not_checked": len(rest),
+            "estimated_killed_percent": pct(k / len(scored)) if pct and scored else None,
+            "ci95_percent": [pct(lo), pct(hi)] if pct else None}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--target", choices=sorted(TARGETS), default="firmware")
@@ -123,13 +191,29 @@ def main() -> int:
     ap.add_argument("--survivors", type=Path, help="write each survivor's diff here")
     ap.add_argument("--again", action="store_true",
                     help="re-test in the work directory of an earlier run (only what changed)")
+    ap.add_argument("--sample", type=int, default=0,
+                    help="test only N random not-yet-checked mutants, and estimate the rest")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chunk", type=int, default=100)
     args = ap.parse_args()
     t0 = time.monotonic()
+    sampling = args.sample > 0
+    if sampling and not (args.again and (args.work / "mutants").is_dir()):
+        ap.error("--sample needs --again and the work directory of an earlier run")
     scratch_copy(args.work, args.again and (args.work / "mutants").is_dir())
     configure(args.work, TARGETS[args.target], args.only)
-    with open(args.work / "mutmut-run.log", "w") as log:  # mutmut's own progress, if asked
-        run = subprocess.run([str(MUTMUT), "run", "--max-children", str(args.children)],
-                             cwd=args.work, stdout=log, stderr=subprocess.STDOUT)
+    order: list[str] = []
+    exit_code = 0
+    if sampling:
+        order = sample_order(args.work, results(args.work), args.seed)
+        for i in range(0, args.sample, args.chunk):
+            res = results(args.work)
+            chunk = [n for n in order[i:min(i + args.chunk, args.sample)]
+                     if res.get(n) == "not checked"]
+            if chunk:
+                exit_code = run_mutmut(args.work, args.children, chunk, "a")
+    else:
+        exit_code = run_mutmut(args.work, args.children, [])
     res = results(args.work)
     eq = equivalents()
     counts: dict[str, int] = {}
@@ -140,8 +224,10 @@ def main() -> int:
     report = {"target": args.target, "only": args.only, "mutants": len(res), "counts": counts,
               "equivalent_listed": sum(1 for n in res if n in eq),
               "killed_percent": round(100 * (scored - len(live)) / scored, 1) if scored else None,
-              "live": len(live), "mutmut_exit": run.returncode,
+              "live": len(live), "mutmut_exit": exit_code,
               "wall_s": round(time.monotonic() - t0)}
+    if sampling:
+        report["estimate"] = estimate(res, order, eq)
     if args.survivors:
         with open(args.survivors, "w") as f:
             for n in live:

@@ -1,7 +1,8 @@
 """pytest plugin for mutation runs (loaded by ``bench/mutation.py`` in its scratch copy only).
 
 * It narrows the collection to the test files the target names (``mutation_selection.json``,
-  globs): mutmut is configured with all of ``tests/``, so adding a test file does not change
+  globs; a pattern starting with ``!`` leaves out the tests whose node id it matches): mutmut
+  is configured with all of ``tests/``, so adding a test file does not change
   mutmut's configuration (which would make it throw away every verdict).
 * It makes hypothesis deterministic (derandomized, no example database), so a verdict does
   not depend on which examples a run happened to draw.
@@ -36,8 +37,11 @@ def pytest_configure(config) -> None:
 def pytest_collection_modifyitems(session, config, items) -> None:
     if _SELECTION.is_file():
         patterns = json.loads(_SELECTION.read_text())
+        files = [p for p in patterns if not p.startswith("!")]
+        left_out = [p[1:] for p in patterns if p.startswith("!")]
         keep = [i for i in items
-                if any(fnmatch.fnmatch(i.nodeid.split("::")[0], p) for p in patterns)]
+                if any(fnmatch.fnmatch(i.nodeid.split("::")[0], p) for p in files)
+                and not any(fnmatch.fnmatch(i.nodeid, p) for p in left_out)]
         config.hook.pytest_deselected(items=[i for i in items if i not in keep])
         items[:] = keep
     if _STATS.is_file():

@@ -499,6 +499,7 @@ class Drive:
             self._stop_segments(JointStatus.STOPPED)
         self.mode = self.mode_requested
         self.demand = Demand(self.position)
+        self._in_window_since_us = None  # each mode times its position window afresh
         self._pp_target = self._pp_next = None
         self.setpoint_ack = False
         self._csp_valid = False
@@ -516,14 +517,11 @@ class Drive:
             if ramp in (StopRamp.CURRENT_LIMIT, StopRamp.VOLTAGE_LIMIT):
                 d.position = self.position  # to be held from here: the servo brakes as hard
                 #                             as its torque limit allows, then holds
-        if ramp is StopRamp.HOLD:
-            d.velocity = 0.0
-            done = True
-        elif ramp in (StopRamp.SLOW_DOWN, StopRamp.QUICK_STOP):
+        if ramp in (StopRamp.SLOW_DOWN, StopRamp.QUICK_STOP):
             decel = (prm.profile_deceleration if ramp is StopRamp.SLOW_DOWN
                      else prm.quick_stop_deceleration)
             done = ramp_to_standstill(d, decel, self.dt)
-        else:  # current / voltage limit: hold where the stop began
+        else:  # hold, current / voltage limit: hold where the stop began
             d.velocity = 0.0
             done = True
         standstill = abs(self.velocity) <= prm.standstill_velocity
@@ -689,7 +687,6 @@ class Drive:
         self.follower = SegmentFollower(self.location_table, self.inertia_table)
         self.joint_status = JointStatus.STARTED | JointStatus.RUNNING
         self.then_tag = 0
-        self._in_window_since_us = None
         self.demand = Demand(self.position)
 
     def _stop_segments(self, why: JointStatus) -> None:

@@ -255,8 +255,8 @@ class DriveSdoServer(SdoServer):
             self.abort(ABORT_LENGTH)
             return
         try:
-            self._node.set_data(self._index, self._subindex, bytes(self._buffer),
-                                check_writable=True)
+            # (writable: checked at the initiate, which is where CiA 301 refuses a write)
+            self._node.set_data(self._index, self._subindex, bytes(self._buffer))
         except SdoAbortedError as exc:
             self.abort(exc.code)
             return
