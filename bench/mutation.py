@@ -162,13 +162,16 @@ def estimate(res: dict[str, str], order: list[str], eq: dict[str, str]) -> dict:
     Sampled mutants listed as equivalent leave the sample, and the rest is scaled down by the
     same fraction (they would be equivalent there too, at the same rate)."""
     killed = ("killed", "timeout")
+    order = [n for n in order if n in res]  # (an edited function may have fewer mutants now)
     population = set(order)
-    sample = [n for n in order if res.get(n, "not checked") != "not checked"]
+    sample = [n for n in order if res[n] != "not checked"]
     scored = [n for n in sample if n not in eq]
     k = sum(1 for n in scored if res[n] in killed)
-    rest = [n for n in order if res.get(n, "not checked") == "not checked"]
+    rest = [n for n in order if res[n] == "not checked"]
     rest_scored = len(rest) * (len(scored) / len(sample)) if sample else len(rest)
-    known = [n for n, s in res.items() if s != "not checked" and n not in eq]
+    # everything outside the sampled population counts as it is (unchecked: not killed)
+    known = [n for n, s in res.items() if n not in eq
+             and (s != "not checked" or n not in population)]
     known_k = sum(1 for n in known if res[n] in killed)
     total = len(known) + rest_scored
     lo, hi = wilson(k, len(scored))
@@ -206,6 +209,13 @@ def main() -> int:
     exit_code = 0
     if sampling:
         order = sample_order(args.work, results(args.work), args.seed)
+        population = set(order)
+        # what changed since the sample was drawn (edited functions) is not in its population:
+        # it is measured whole, before the sample
+        outside = [n for n, s in results(args.work).items()
+                   if s == "not checked" and n not in population]
+        if outside:
+            exit_code = run_mutmut(args.work, args.children, outside, "a")
         for i in range(0, args.sample, args.chunk):
             res = results(args.work)
             chunk = [n for n in order[i:min(i + args.chunk, args.sample)]

@@ -405,8 +405,9 @@ class Drive:
             self.following_error = 0.0
             self._fe_since_us = None
             self.following_error_flag = False
-            tau = tau_ff if (self.follower is not None and sm.drive_function_enabled) else 0.0
-            tau = max(-prm.tau_max, min(prm.tau_max, tau))
+            # no position control: only a segment's FORCE feed-forward (from _mode_demand, so
+            # with the drive function on) is not 0 here
+            tau = max(-prm.tau_max, min(prm.tau_max, tau_ff))
             self.servo.reset()
         self.torque = tau
         self.port.set_torque(tau)

@@ -532,7 +532,8 @@ class ServoNode:
                            disable_operation=v(0x605C), fault_reaction=v(0x605E))
         d.options = opts
         d.sm.options = opts
-        d.target_position = d.target_counts / cpu
+        # from 0x607A itself: after a reset node it holds the stored or EDS value, not 0
+        d.set_target_position(v(0x607A) / cpu, v(0x607A))
         d.torque_offset = v(0x60B2) / 1000.0 * rated
 
 

@@ -75,7 +75,7 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
     v_new = direction * new
     d.position += 0.5 * (v + v_new) * dt
     d.velocity = v_new
-    if (target - d.position) * direction < 0.0 and abs(v_new) <= 2.0 * c:
-        d.position, d.velocity = target, 0.0  # passed it at a crawl
+    if (target - d.position) * direction <= 0.0 and abs(v_new) <= 2.0 * c:
+        d.position, d.velocity = target, 0.0  # on it or passed it at a crawl
         return True
     return False

@@ -94,6 +94,15 @@ class SlippingJoint:
         self.t += dt
 
 
+def ticks_until(rig: Rig, condition, limit: int = 5000) -> int:
+    """Servo ticks run until ``condition()`` holds (at most ``limit``): how many."""
+    for n in range(1, limit + 1):
+        rig.run(ticks=1)
+        if condition():
+            return n
+    raise AssertionError(f"condition not met in {limit} ticks")
+
+
 def sent(rig: Rig, can_id: int, since: int = 0) -> list[bytes]:
     """The data of every frame with ``can_id`` on the rig's link from frame ``since`` on."""
     return [d for _, c, d in rig.link.frames[since:] if c == can_id]

@@ -15,17 +15,8 @@ import pytest
 from firmware_model.cia402 import State
 from firmware_model.drive import SEG_START, SEG_STOP, JointStatus
 from firmware_model.segments import LocationSegment
-from tests.conftest import SlippingJoint, make_rig, sent
+from tests.conftest import SlippingJoint, make_rig, sent, ticks_until
 from tests.test_mutants_pdo import RPDO1, TPDO1, operational, remap
-
-
-def ticks_until(rig, condition, limit: int = 5000) -> int:
-    """Servo ticks run until ``condition()`` holds (at most ``limit``)."""
-    for n in range(1, limit + 1):
-        rig.run(ticks=1)
-        if condition():
-            return n
-    raise AssertionError("condition never held")
 
 
 @pytest.mark.parametrize("timeout_ms", [20, 50])

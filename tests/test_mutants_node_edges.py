@@ -1,0 +1,70 @@
+"""The node's objects at their edges (firmware_model/node.py, object_store.py): a torque offset
+in per mille of the rated torque, a gain of 0 is a gain, the high limit of the warning tracks is
+checked with the others, leaving Operation enabled clears the set-point acknowledge, a reset
+communication feeds the restored communication objects to the node again, and a block upload
+switched to a segmented upload goes on as one (a mutation run found each unchecked)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.conftest import NODE_ID, sent
+from tests.sdo_frames import exchange
+
+
+def test_a_torque_offset_is_per_mille_of_the_rated_torque(rig):
+    rated = rig.master.sdo[0x6076].raw / 1000.0  # mN m -> N m
+    rig.master.sdo[0x60B2].raw = 250
+    assert rig.drive.torque_offset == pytest.approx(0.25 * rated, rel=1e-12)
+
+
+def test_a_gain_of_zero_is_taken(rig):
+    rig.master.sdo[0x2400][3].raw = 0.0  # no integral action
+    rig.run(ticks=1)
+    assert rig.master.sdo[0x2400][3].raw == 0.0
+    assert rig.drive.servo.gains.ki == 0.0
+
+
+def test_the_high_limit_of_the_warning_tracks_is_checked_with_the_others(rig):
+    w2 = rig.master.sdo[0x2500][3].raw
+    assert rig.abort_code(0x2500, 4, w2 - 0.1) == 0x06090030  # L2 below W2
+    assert rig.master.sdo[0x2500][4].raw > w2
+
+
+def test_leaving_operation_enabled_clears_the_set_point_acknowledge(rig):
+    rig.enable(mode=1)
+    rig.master.sdo[0x607A].raw = rig.counts(0.3)
+    rig.cw(0x1F)
+    assert rig.master.sdo[0x6041].raw & 0x1000
+    rig.cw(0x02)  # quick stop, bit 4 still set
+    assert rig.master.sdo[0x6041].raw & 0x1000 == 0
+
+
+def test_a_reset_communication_feeds_the_restored_objects_to_the_node(rig):
+    assert rig.master.sdo[0x1017].raw == 0  # the EDS default: no heartbeat
+    rig.master.sdo[0x1017].raw = 10
+    rig.run(0.05)
+    assert len(sent(rig, 0x700 + NODE_ID)) >= 4
+    rig.link.deliver(0x000, bytes([0x82, NODE_ID]))  # reset communication
+    rig.run(ticks=1)
+    k = len(rig.link.frames)
+    rig.run(0.1)
+    assert rig.master.sdo[0x1017].raw == 0
+    assert sent(rig, 0x700 + NODE_ID, k) == []  # the producer stopped with its object
+
+
+def test_a_block_upload_switched_to_a_segmented_upload_goes_on_as_one(rig):
+    name = rig.master.sdo.upload(0x1008, 0)
+    assert 4 < len(name) <= 0x7F
+    # block upload initiate, 127 segments per block, protocol switch threshold 127 bytes
+    (answer,) = exchange(rig, bytes([0xA4, 0x08, 0x10, 0x00, 0x7F, 0x7F, 0, 0]))
+    assert answer[0] == 0x41 and int.from_bytes(answer[4:], "little") == len(name)
+    got, toggle = b"", 0
+    while True:
+        (seg,) = exchange(rig, bytes([0x60 | toggle << 4]) + bytes(7))
+        assert seg[0] & 0xE0 == 0x00 and (seg[0] >> 4) & 1 == toggle, seg.hex()
+        got += seg[1:8 - ((seg[0] >> 1) & 0x7)]
+        toggle ^= 1
+        if seg[0] & 0x01:
+            break
+    assert got == name
