@@ -271,6 +271,12 @@ class DriveSdoServer(SdoServer):
         super().abort(abort_code)
 
 
+
+def is_communication_object(index: int) -> bool:
+    """CiA 301's communication profile area, the part a reset communication restores."""
+    return 0x1000 <= index <= 0x1FFF
+
+
 class ObjectStore(canopen.LocalNode):
     """A LocalNode whose writes go through drive handlers and whose resets follow CiA 301."""
 
@@ -373,12 +379,12 @@ class ObjectStore(canopen.LocalNode):
         SDO transfer in progress ends with it."""
         self.sdo.forget()
         if communication_only:
-            for index in [i for i in self.data_store if 0x1000 <= i <= 0x1FFF]:
+            for index in [i for i in self.data_store if is_communication_object(i)]:
                 del self.data_store[index]
         else:
             self.data_store.clear()
         for (index, subindex), value in self.stored.items():
-            if communication_only and not 0x1000 <= index <= 0x1FFF:
+            if communication_only and not is_communication_object(index):
                 continue
             self.set_local(index, subindex, value)
         self.replay_config(communication_only)
@@ -386,7 +392,7 @@ class ObjectStore(canopen.LocalNode):
     def replay_config(self, communication_only: bool = False) -> None:
         """Feed every configuration handler its object's present value."""
         for index in self._config:
-            if communication_only and not 0x1000 <= index <= 0x1FFF:
+            if communication_only and not is_communication_object(index):
                 continue
             obj = self.object_dictionary[index]
             subs = [0] if isinstance(obj, ODVariable) else list(obj.subindices)

@@ -68,3 +68,10 @@ def test_a_block_upload_switched_to_a_segmented_upload_goes_on_as_one(rig):
         if seg[0] & 0x01:
             break
     assert got == name
+
+
+def test_the_communication_profile_area_is_0x1000_to_0x1fff():
+    from firmware_model.object_store import is_communication_object
+
+    assert [is_communication_object(i) for i in (0x0FFF, 0x1000, 0x1FFF, 0x2000)] == [
+        False, True, True, False]
