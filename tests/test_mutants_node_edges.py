@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import NODE_ID, sent
+from firmware_model import ServoNode
+from sim_bridge.rigid_joint import RigidJoint
+from sim_bridge.virtual_link import VirtualLink
+from tests.conftest import NODE_ID, make_rig, sent
 from tests.sdo_frames import exchange
 
 
@@ -75,3 +78,36 @@ def test_the_communication_profile_area_is_0x1000_to_0x1fff():
 
     assert [is_communication_object(i) for i in (0x0FFF, 0x1000, 0x1FFF, 0x2000)] == [
         False, True, True, False]
+
+
+class CountingJoint(RigidJoint):
+    """A rigid joint that counts the brake commands the drive writes to it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.brake_writes: list[bool] = []
+
+    def set_brake(self, engaged: bool) -> None:
+        self.brake_writes.append(engaged)
+        super().set_brake(engaged)
+
+
+def test_the_drive_writes_its_brake_output_only_when_it_changes():
+    rig = make_rig(port=CountingJoint())
+    rig.enable()
+    rig.run(0.2)
+    rig.cw(0x06)  # shutdown: the brake closes again
+    rig.run(0.2)
+    assert rig.joint.brake_writes == [True, False, True]
+
+
+def test_a_stored_heartbeat_period_beats_from_the_boot_up_on():
+    joint = RigidJoint()
+    node = ServoNode(NODE_ID, joint, stored={(0x1017, 0): 20})
+    link = VirtualLink([node], joint.step)
+    link.add_master(NODE_ID, node.profile.eds)
+    link.power_on()
+    link.run(0.1)
+    times = [t for t, c, _ in link.frames if c == 0x700 + NODE_ID]
+    boot = times[0]  # the boot-up message, then one heartbeat every 20 ms
+    assert [t - boot for t in times[1:4]] == [20_000, 40_000, 60_000]  # us
