@@ -52,12 +52,14 @@ TARGETS = {
         "tests": ["tests/test_cia402_state_machine.py", "tests/test_drive_behaviour.py",
                   "tests/test_node_services.py", "tests/test_segments.py", "tests/test_eds.py",
                   "tests/test_edge_cases.py", "tests/test_swing_time.py",
-                  "tests/test_sdo_server_robustness.py", "tests/test_plain_drive.py",
-                  "tests/test_rack.py", "tests/test_servo_law.py",
+                  "tests/test_sdo_server_robustness.py", "tests/test_servo_law.py",
                   "tests/test_profile_generators.py", "tests/test_mutants_*.py",
-                  # 10 of the selection's 45 s, paid again by every survivor; a fuzz that
-                  # asserts only that the node keeps answering (the 1,000,000-frame fuzz
-                  # in bench/ and the hypothesis fuzzers in the selection cover the same)
+                  # Left out for time, since every survivor pays the whole selection again
+                  # (about 2 min a survivor with them): the garbage fuzz (10 s, asserts only
+                  # that the node keeps answering; bench/fuzz_rack.py and the hypothesis
+                  # fuzzers here cover it) and the MuJoCo rack tests (test_rack.py,
+                  # test_plain_drive.py: sim_bridge's, 15 s). Verdicts of earlier runs with
+                  # the larger selection are kept (a test that killed a mutant still does).
                   "!tests/test_node_services.py::test_garbage_frames_do_not_stop_the_node"],
     },
     "host": {

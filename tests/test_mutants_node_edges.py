@@ -13,6 +13,7 @@ from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
 from tests.conftest import NODE_ID, make_rig, sent
 from tests.sdo_frames import exchange
+from tests.test_mutants_pdo import TPDO1, operational, remap
 
 
 def test_a_torque_offset_is_per_mille_of_the_rated_torque(rig):
@@ -111,3 +112,26 @@ def test_a_stored_heartbeat_period_beats_from_the_boot_up_on():
     times = [t for t, c, _ in link.frames if c == 0x700 + NODE_ID]
     boot = times[0]  # the boot-up message, then one heartbeat every 20 ms
     assert [t - boot for t in times[1:4]] == [20_000, 40_000, 60_000]  # us
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")])
+def test_a_parameter_that_is_not_a_number_is_refused_as_a_wrong_value(rig, value):
+    kp = rig.master.sdo[0x2400][1].raw
+    assert rig.abort_code(0x2400, 1, value) == 0x06090030
+    assert rig.master.sdo[0x2400][1].raw == kp
+
+
+def test_a_tpdo_carries_a_plain_dictionary_object_at_its_value(rig):
+    rig.master.sdo[0x6060].raw = 8
+    remap(rig, 0x1800, 0x1A00, [0x60600008])
+    operational(rig)
+    k = len(rig.link.frames)
+    rig.link.sync()
+    assert sent(rig, TPDO1, k) == [bytes([8])]
+
+
+def test_with_no_mode_the_target_is_never_reached(rig):
+    rig.enable(mode=0)
+    rig.run(0.3)
+    assert rig.drive.sm.state.name == "OPERATION_ENABLED"
+    assert rig.master.sdo[0x6041].raw & 0x0400 == 0
