@@ -242,7 +242,7 @@ def main() -> int:
         report["estimate"] = estimate(res, order, eq)
     if args.survivors:
         with open(args.survivors, "w") as f:
-            for n in live:
+            for n in (n for n in live if res[n] != "not checked"):
                 diff = subprocess.run([str(MUTMUT), "show", n], cwd=args.work,
                                       capture_output=True, text=True).stdout
                 f.write(f"{diff}\n")
