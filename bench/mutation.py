@@ -210,7 +210,13 @@ def main() -> int:
     order: list[str] = []
     exit_code = 0
     if sampling:
-        order = sample_order(args.work, results(args.work), args.seed)
+        # mutmut regenerates the mutants (resetting what changed) only when it runs: run it
+        # first on the survivors not listed as equivalent (new tests may kill them now)
+        res = results(args.work)
+        eq = equivalents()
+        again = [n for n, s in res.items() if s in ("survived", "no tests") and n not in eq]
+        exit_code = run_mutmut(args.work, args.children, again or list(res)[:1], "a")
+        order = sample_order(args.work, res, args.seed)
         population = set(order)
         # what changed since the sample was drawn (edited functions) is not in its population:
         # it is measured whole, before the sample
