@@ -28,7 +28,9 @@ directory, so later runs extend the same sample), and the first N of them are te
 at a time (mutmut runs the names it is given cheapest first, so only whole chunks keep the
 checked part a uniform random sample). The report then adds an estimate of the whole score:
 everything checked, plus the not-yet-checked part at the sample's kill rate, with a 95 %
-(Wilson) interval.
+(Wilson) interval. ``killed_percent`` counts every unchecked mutant as live;
+``checked_killed_percent`` is the score of the checked ones. ``--report`` (with the same
+``--again --sample N``) only reports on the work directory as it is.
 """
 
 from __future__ import annotations
@@ -158,26 +160,30 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def estimate(res: dict[str, str], order: list[str], eq: dict[str, str]) -> dict:
+def estimate(res: dict[str, str], order: list[str], n: int, eq: dict[str, str]) -> dict:
     """The whole score with the unchecked rest of the sampled population at the sample's rate.
 
-    Sampled mutants listed as equivalent leave the sample, and the rest is scaled down by the
-    same fraction (they would be equivalent there too, at the same rate)."""
+    The sample is the checked part of the first ``n`` of the shuffled population (a uniform
+    random sample as long as whole chunks ran); mutants checked outside it count exactly, like
+    everything outside the population. Sampled mutants listed as equivalent leave the sample,
+    and the rest is scaled down by the same fraction (as equivalent there, at the same rate)."""
     killed = ("killed", "timeout")
-    order = [n for n in order if n in res]  # (an edited function may have fewer mutants now)
-    population = set(order)
-    sample = [n for n in order if res[n] != "not checked"]
-    scored = [n for n in sample if n not in eq]
-    k = sum(1 for n in scored if res[n] in killed)
-    rest = [n for n in order if res[n] == "not checked"]
+    prefix = [m for m in order[:n] if m in res]  # (an edited function may have fewer now)
+    population = {m for m in order if m in res}
+    sample = [m for m in prefix if res[m] != "not checked"]
+    scored = [m for m in sample if m not in eq]
+    k = sum(1 for m in scored if res[m] in killed)
+    rest = [m for m in population if res[m] == "not checked"]
     rest_scored = len(rest) * (len(scored) / len(sample)) if sample else len(rest)
-    # everything outside the sampled population counts as it is (unchecked: not killed)
-    known = [n for n, s in res.items() if n not in eq
-             and (s != "not checked" or n not in population)]
+    in_sample = set(sample)
+    # everything else counts as it is (unchecked outside the population: not killed)
+    known = [m for m, s in res.items() if m not in eq and m not in in_sample
+             and (s != "not checked" or m not in population)]
     known_k = sum(1 for n in known if res[n] in killed)
-    total = len(known) + rest_scored
+    total = len(known) + len(scored) + rest_scored
     lo, hi = wilson(k, len(scored))
-    pct = (lambda rate: round(100 * (known_k + rest_scored * rate) / total, 1)) if total else None
+    pct = (lambda rate: round(100 * (known_k + k + rest_scored * rate) / total, 1)) \
+        if total else None
     return {"population_when_sampled": len(population), "sampled": len(sample),
             "sample_equivalent": len(sample) - len(scored), "sample_killed": k,
             "sample_killed_percent": round(100 * k / len(scored), 1) if scored else None,
@@ -200,16 +206,22 @@ def main() -> int:
                     help="test only N random not-yet-checked mutants, and estimate the rest")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=100)
+    ap.add_argument("--report", action="store_true",
+                    help="only report on the work directory as it is (runs nothing)")
     args = ap.parse_args()
     t0 = time.monotonic()
     sampling = args.sample > 0
     if sampling and not (args.again and (args.work / "mutants").is_dir()):
         ap.error("--sample needs --again and the work directory of an earlier run")
-    scratch_copy(args.work, args.again and (args.work / "mutants").is_dir())
-    configure(args.work, TARGETS[args.target], args.only)
     order: list[str] = []
     exit_code = 0
-    if sampling:
+    if args.report:
+        if sampling:
+            order = json.loads((args.work / "mutation_sample.json").read_text())["order"]
+    else:
+        scratch_copy(args.work, args.again and (args.work / "mutants").is_dir())
+        configure(args.work, TARGETS[args.target], args.only)
+    if sampling and not args.report:
         # mutmut regenerates the mutants (resetting what changed) only when it runs: run it
         # first on the survivors not listed as equivalent (new tests may kill them now)
         res = results(args.work)
@@ -230,7 +242,7 @@ def main() -> int:
                      if res.get(n) == "not checked"]
             if chunk:
                 exit_code = run_mutmut(args.work, args.children, chunk, "a")
-    else:
+    elif not args.report:
         exit_code = run_mutmut(args.work, args.children, [])
     res = results(args.work)
     eq = equivalents()
@@ -239,13 +251,17 @@ def main() -> int:
         counts[status] = counts.get(status, 0) + 1
     live = [n for n, s in res.items() if s not in ("killed", "timeout") and n not in eq]
     scored = len(res) - sum(1 for n in res if n in eq)
+    checked = [n for n, s in res.items() if s != "not checked" and n not in eq]
+    checked_k = sum(1 for n in checked if res[n] in ("killed", "timeout"))
     report = {"target": args.target, "only": args.only, "mutants": len(res), "counts": counts,
               "equivalent_listed": sum(1 for n in res if n in eq),
               "killed_percent": round(100 * (scored - len(live)) / scored, 1) if scored else None,
+              "checked_killed_percent": round(100 * checked_k / len(checked), 2)
+              if checked else None,
               "live": len(live), "mutmut_exit": exit_code,
               "wall_s": round(time.monotonic() - t0)}
     if sampling:
-        report["estimate"] = estimate(res, order, eq)
+        report["estimate"] = estimate(res, order, args.sample, eq)
     if args.survivors:
         with open(args.survivors, "w") as f:
             for n in (n for n in live if res[n] != "not checked"):

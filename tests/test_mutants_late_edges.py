@@ -82,3 +82,26 @@ def test_the_heartbeat_of_node_1_is_watched_like_any_other():
     assert emcys(rig, k) == []  # heard every 50 ms: alive
     rig.run(0.2)  # then silent: lost (monitoring started with its first heartbeat)
     assert [code for code, _ in emcys(rig, k)] == [0x8130]
+
+
+def test_an_upside_down_default_limit_pair_is_refused_at_boot_and_logged(tmp_path, caplog):
+    from dataclasses import replace
+
+    from firmware_model import DEFAULT_EDS, FULL_PROFILE
+
+    text = DEFAULT_EDS.read_text()
+    for sub, value in (("1", "100"), ("2", "-100")):  # min 100 counts, max -100
+        section = text.index(f"[607Dsub{sub}]")
+        end = text.index("\n[", section)
+        body = "\n".join(f"DefaultValue={value}" if line.startswith("DefaultValue=") else line
+                         for line in text[section:end].split("\n"))
+        text = text[:section] + body + text[end:]
+    bad = text
+    eds = tmp_path / "limits_upside_down.eds"
+    eds.write_text(bad)
+    caplog.set_level("WARNING", logger="firmware_model.object_store")
+    node = ServoNode(NODE_ID, RigidJoint(), profile=replace(FULL_PROFILE, eds=eds))
+    node.power_on()
+    why = "Code 0x06090036, Maximum value is less than minimum value"
+    assert [r.getMessage() for r in caplog.records] == [
+        f"restoring 0x607D:01 refused: {why}", f"restoring 0x607D:02 refused: {why}"]
