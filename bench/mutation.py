@@ -168,12 +168,15 @@ def estimate(res: dict[str, str], order: list[str], n: int, eq: dict[str, str]) 
     everything outside the population. Sampled mutants listed as equivalent leave the sample,
     and the rest is scaled down by the same fraction (as equivalent there, at the same rate)."""
     killed = ("killed", "timeout")
-    prefix = [m for m in order[:n] if m in res]  # (an edited function may have fewer now)
-    population = {m for m in order if m in res}
+    population = {m for m in order if m in res}  # (an edited function may have fewer now)
+    rest = [m for m in population if res[m] == "not checked"]
+    # the sample's part in the modules that still have unchecked mutants: a uniform sample of
+    # that part too (modules measured whole since would only bias the rate)
+    modules = {m.split(".")[1] for m in rest}
+    prefix = [m for m in order[:n] if m in res and m.split(".")[1] in modules]
     sample = [m for m in prefix if res[m] != "not checked"]
     scored = [m for m in sample if m not in eq]
     k = sum(1 for m in scored if res[m] in killed)
-    rest = [m for m in population if res[m] == "not checked"]
     rest_scored = len(rest) * (len(scored) / len(sample)) if sample else len(rest)
     in_sample = set(sample)
     # everything else counts as it is (unchecked outside the population: not killed)
@@ -184,7 +187,8 @@ def estimate(res: dict[str, str], order: list[str], n: int, eq: dict[str, str]) 
     lo, hi = wilson(k, len(scored))
     pct = (lambda rate: round(100 * (known_k + k + rest_scored * rate) / total, 1)) \
         if total else None
-    return {"population_when_sampled": len(population), "sampled": len(sample),
+    return {"population_when_sampled": len(population), "rest_modules": sorted(modules),
+            "sampled": len(sample),
             "sample_equivalent": len(sample) - len(scored), "sample_killed": k,
             "sample_killed_percent": round(100 * k / len(scored), 1) if scored else None,
             "not_checked": len(rest),
