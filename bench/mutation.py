@@ -100,6 +100,11 @@ def scratch_copy(work: Path, again: bool = False) -> None:
         shutil.copy2(ROOT / f, dst)
     # the ordering plugin is imported by name from the directory pytest runs in
     shutil.copy2(ROOT / "bench" / "mutation_fast_first.py", work / "mutation_fast_first.py")
+    # the plugin runs no test for a listed equivalent; mutmut runs tests inside mutants/, and
+    # the list is not in also_copy (changing mutmut's configuration would reset every verdict)
+    for where in (work, work / "mutants"):
+        if where.is_dir():
+            shutil.copy2(EQUIVALENT, where / "mutation_equivalent.txt")
     # (mutation_selection.json is written by configure, into the directory mutmut runs in)
 
 

@@ -6,6 +6,8 @@
   mutmut's configuration (which would make it throw away every verdict).
 * It makes hypothesis deterministic (derandomized, no example database), so a verdict does
   not depend on which examples a run happened to draw.
+* It runs no test for a mutant ``mutation_equivalent.txt`` lists (exit 5, "no tests"): it is
+  left out of the score anyway, and a survivor costs every test it reaches.
 * It runs a mutant's tests fastest first, by the durations mutmut measured, so that with
   ``-x`` a killed mutant costs its cheapest failing test instead of whatever the file order
   put first. Survivors cost the same either way; most mutants die, and the slow tests
@@ -16,10 +18,19 @@ from __future__ import annotations
 
 import fnmatch
 import json
+import os
 from pathlib import Path
 
 _STATS = Path("mutmut-stats.json")
 _SELECTION = Path("mutation_selection.json")
+_EQUIVALENT = Path("mutation_equivalent.txt")  # copied beside it by bench/mutation.py
+
+
+def _listed_equivalent(mutant: str) -> bool:
+    if not mutant or not _EQUIVALENT.is_file():
+        return False
+    return any(line.split(" -- ")[0].strip() == mutant
+               for line in _EQUIVALENT.read_text().splitlines() if not line.startswith("#"))
 
 
 def pytest_configure(config) -> None:
@@ -35,6 +46,10 @@ def pytest_configure(config) -> None:
 
 
 def pytest_collection_modifyitems(session, config, items) -> None:
+    if _listed_equivalent(os.environ.get("MUTANT_UNDER_TEST", "")):
+        config.hook.pytest_deselected(items=list(items))
+        items[:] = []
+        return
     if _SELECTION.is_file():
         patterns = json.loads(_SELECTION.read_text())
         files = [p for p in patterns if not p.startswith("!")]
