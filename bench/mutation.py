@@ -168,37 +168,33 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 def estimate(res: dict[str, str], order: list[str], n: int, eq: dict[str, str]) -> dict:
     """The whole score with the unchecked rest of the sampled population at the sample's rate.
 
-    The sample is the checked part of the first ``n`` of the shuffled population (a uniform
-    random sample as long as whole chunks ran); mutants checked outside it count exactly, like
-    everything outside the population. Sampled mutants listed as equivalent leave the sample,
-    and the rest is scaled down by the same fraction (as equivalent there, at the same rate)."""
+    Listed equivalents are out of the score wherever they are. The sample is the checked part
+    of the first ``n`` of the shuffled population, within the modules that still have
+    unchecked mutants (a uniform random sample of that part as long as whole chunks ran);
+    mutants checked outside it count exactly, like everything outside the population."""
     killed = ("killed", "timeout")
-    population = {m for m in order if m in res}  # (an edited function may have fewer now)
+    population = {m for m in order if m in res and m not in eq}  # (edited functions: fewer)
     rest = [m for m in population if res[m] == "not checked"]
-    # the sample's part in the modules that still have unchecked mutants: a uniform sample of
-    # that part too (modules measured whole since would only bias the rate)
     modules = {m.split(".")[1] for m in rest}
     prefix = [m for m in order[:n] if m in res and m.split(".")[1] in modules]
-    sample = [m for m in prefix if res[m] != "not checked"]
-    scored = [m for m in sample if m not in eq]
-    k = sum(1 for m in scored if res[m] in killed)
-    rest_scored = len(rest) * (len(scored) / len(sample)) if sample else len(rest)
+    sample = [m for m in prefix if m not in eq and res[m] != "not checked"]
+    k = sum(1 for m in sample if res[m] in killed)
     in_sample = set(sample)
     # everything else counts as it is (unchecked outside the population: not killed)
     known = [m for m, s in res.items() if m not in eq and m not in in_sample
              and (s != "not checked" or m not in population)]
-    known_k = sum(1 for n in known if res[n] in killed)
-    total = len(known) + len(scored) + rest_scored
-    lo, hi = wilson(k, len(scored))
-    pct = (lambda rate: round(100 * (known_k + k + rest_scored * rate) / total, 1)) \
+    known_k = sum(1 for m in known if res[m] in killed)
+    total = len(known) + len(sample) + len(rest)
+    lo, hi = wilson(k, len(sample))
+    pct = (lambda rate: round(100 * (known_k + k + len(rest) * rate) / total, 1)) \
         if total else None
     return {"population_when_sampled": len(population), "rest_modules": sorted(modules),
-            "sampled": len(sample),
-            "sample_equivalent": len(sample) - len(scored), "sample_killed": k,
-            "sample_killed_percent": round(100 * k / len(scored), 1) if scored else None,
+            "sampled": len(sample), "sample_equivalent": sum(1 for m in prefix if m in eq),
+            "sample_killed": k,
+            "sample_killed_percent": round(100 * k / len(sample), 1) if sample else None,
             "not_checked": len(rest),
-            "estimated_killed_percent": pct(k / len(scored)) if pct and scored else None,
-            "ci95_percent": [pct(lo), pct(hi)] if pct else None}
+            "estimated_killed_percent": pct(k / len(sample)) if pct and sample else None,
+            "ci95_percent": [pct(lo), pct(hi)] if pct and sample else None}
 
 
 def main() -> int:
