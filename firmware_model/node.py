@@ -533,7 +533,8 @@ class ServoNode:
         d.options = opts
         d.sm.options = opts
         # from 0x607A itself: after a reset node it holds the stored or EDS value, not 0
-        d.set_target_position(v(0x607A) / cpu, v(0x607A))
+        target = v(0x607A)
+        d.set_target_position(target / cpu, target)
         d.torque_offset = v(0x60B2) / 1000.0 * rated
 
 

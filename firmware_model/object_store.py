@@ -271,7 +271,6 @@ class DriveSdoServer(SdoServer):
         super().abort(abort_code)
 
 
-
 def is_communication_object(index: int) -> bool:
     """CiA 301's communication profile area, the part a reset communication restores."""
     return 0x1000 <= index <= 0x1FFF
