@@ -390,7 +390,7 @@ class Drive:
                         self._park()
             else:
                 self.hold_position = None
-                tau_ff, servo_on = self._mode_demand(p, v)
+                tau_ff, servo_on = self._mode_demand(v)
         sp, sv = self._limit(d.position, d.velocity)
         self.set_point = sp
 
@@ -416,8 +416,8 @@ class Drive:
             self._brake_out = engaged
             self.port.set_brake(engaged)
 
+        self._update_segments_after_step(p, v)  # (first: bit 10 in mode -1 is its TERMINATED)
         self._update_target_reached(p, v)
-        self._update_segments_after_step(p, v)
         sm.update(stopped, self.brake.is_closed)
         self._after_transitions()
 
@@ -529,7 +529,7 @@ class Drive:
         timed_out = self.now_us - self._stop_started_us >= prm.stop_timeout_us
         return bool(done and (standstill or timed_out))
 
-    def _mode_demand(self, p: float, v: float) -> tuple[float, bool]:
+    def _mode_demand(self, v: float) -> tuple[float, bool]:
         """Demand for the active mode; returns (torque feed-forward, servo on)."""
         d, prm = self.demand, self.params
         mode = self.mode
@@ -643,7 +643,9 @@ class Drive:
             self.target_reached = bool(self.joint_status & JointStatus.TERMINATED)
             return
         if self.mode == MODE_PROFILE_POSITION:
-            goal = self._pp_target if self._pp_target is not None else self.demand.position
+            # while a target is pending the joint is on its way; once none is, the demand
+            # rests on the last one
+            goal = self.demand.position
             moving = self._pp_target is not None
         elif self.mode == MODE_CSP:
             # the set point the drive may reach (a target in a warning track is deflected;
