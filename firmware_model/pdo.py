@@ -67,7 +67,8 @@ class CompiledPdo:
     inhibit_us: int = 0
     event_timer_us: int = 0
     entries: list[tuple[int, int, int]] = field(default_factory=list)  # index, sub, bits
-    fmt: struct.Struct = field(default_factory=lambda: struct.Struct("<"))
+    size: int = 0  # bytes: the mapped lengths added up
+    fmt: struct.Struct = field(default_factory=lambda: struct.Struct("<"))  # TPDO packing
     getters: list[Callable[[], Any]] = field(default_factory=list)
     # TPDO run-time state
     sync_count: int = 0
@@ -203,19 +204,16 @@ class PdoEngine:
             entry = v(mapping, i)
             index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
             p.entries.append((index, sub, bits))
-            if index in DUMMY_SIZES and sub == 0:
-                codes.append(f"{bits // 8}x")
-                continue
-            obj = self.store.find(index, sub)
-            codes.append(STRUCT_CODES[obj.data_type])
-            if is_tx:
+            p.size += bits // 8
+            if is_tx:  # (an RPDO is applied entry by entry: only a TPDO is packed whole)
+                codes.append(STRUCT_CODES[self.store.find(index, sub).data_type])
                 p.getters.append(self.store.getter(index, sub))
         p.fmt = struct.Struct("<" + "".join(codes))
         return p
 
     # ---- receive --------------------------------------------------------------------------
     def on_rpdo(self, pdo: CompiledPdo, data: bytes) -> None:
-        size = pdo.fmt.size
+        size = pdo.size
         if len(data) < size:
             self.emcy(EMCY_PDO_LENGTH)
             return

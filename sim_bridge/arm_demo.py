@@ -50,7 +50,7 @@ class CspStreamer:
         self.cpu = [n.drive.params.counts_per_unit for n in arm.nodes]
         for n in arm.nodes:
             n.pdo.compile()
-        self._rpdo2_pad = [bytes(n.pdo.rpdos[1].fmt.size - 4) for n in arm.nodes]
+        self._rpdo2_pad = [bytes(n.pdo.rpdos[1].size - 4) for n in arm.nodes]
         self.feedback: dict[int, int] = {}
         arm.host_bus.add_listener(self._tpdo)
 
