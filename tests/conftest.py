@@ -54,11 +54,12 @@ class Rig:
 
 
 def make_rig(gravity: float = 0.0, node_id: int = NODE_ID, *,
-             profile: DriveProfile = FULL_PROFILE, port=None, **joint_kw) -> Rig:
+             profile: DriveProfile = FULL_PROFILE, port=None, stored=None, **joint_kw) -> Rig:
     """A drive of ``profile`` on a rigid joint (or on ``port``, a joint port with a
-    ``step(dt)``), and a master that loads the profile's EDS."""
+    ``step(dt)``), commissioned with ``stored`` (ServoNode's non-volatile set), and a master
+    that loads the profile's EDS."""
     joint = port if port is not None else RigidJoint(gravity_torque=gravity, **joint_kw)
-    node = ServoNode(node_id, joint, profile=profile)
+    node = ServoNode(node_id, joint, profile=profile, stored=stored)
     link = VirtualLink([node], joint.step)
     master = link.add_master(node_id, profile.eds)
     link.power_on()

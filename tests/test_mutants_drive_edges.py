@@ -13,8 +13,7 @@ from firmware_model.cia402 import State
 from firmware_model.drive import EMCY_FOLLOWING_ERROR, SEG_START, SEG_STOP, JointStatus
 from firmware_model.segments import LocationSegment
 from sim_bridge.rigid_joint import RigidJoint
-from sim_bridge.virtual_link import VirtualLink
-from tests.conftest import NODE_ID, Rig, SlippingJoint, make_rig, sent, ticks_until
+from tests.conftest import NODE_ID, SlippingJoint, make_rig, sent, ticks_until
 from tests.test_mutants_pdo import TPDO1, operational, remap
 
 
@@ -91,14 +90,9 @@ def test_a_fresh_node_reads_the_start_values_of_its_live_objects(rig):
 
 
 def test_a_stored_target_position_is_the_target_after_a_reset_node():
-    joint = RigidJoint()
     target = 200_000  # counts: 0.2 of a unit
-    node = ServoNode(NODE_ID, joint, profile=FULL_PROFILE, stored={(0x607A, 0): target})
-    link = VirtualLink([node], joint.step)
-    master = link.add_master(NODE_ID, FULL_PROFILE.eds)
-    link.power_on()
-    link.run(ticks=1)
-    rig = Rig(node, joint, link, master)
+    rig = make_rig(stored={(0x607A, 0): target})
+    master = rig.master
     rig.link.deliver(0x000, bytes([0x81, NODE_ID]))  # reset node: stored values come back
     rig.run(ticks=2)
     assert master.sdo[0x607A].raw == target

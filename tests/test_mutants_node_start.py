@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import pytest
 
-from firmware_model import FULL_PROFILE, ServoNode
+from firmware_model import ServoNode
 from sim_bridge.rigid_joint import RigidJoint
-from sim_bridge.virtual_link import VirtualLink
-from tests.conftest import NODE_ID, Rig, emcys, make_rig, sent
+from tests.conftest import NODE_ID, emcys, make_rig, sent
 from tests.test_mutants_pdo import DISABLED, operational
 
 RESET_NODE = bytes([0x81, NODE_ID])
@@ -50,14 +49,9 @@ def test_the_error_register_is_0_after_a_reset_node(rig):
 
 
 def test_a_stored_heartbeat_watch_is_kept_by_a_reset_node():
-    joint = RigidJoint()
     watch = (1 << 16) | 50  # node 1's heartbeat, 50 ms
-    node = ServoNode(NODE_ID, joint, profile=FULL_PROFILE, stored={(0x1016, 1): watch})
-    link = VirtualLink([node], joint.step)
-    master = link.add_master(NODE_ID, FULL_PROFILE.eds)
-    link.power_on()
-    link.run(ticks=1)
-    rig = Rig(node, joint, link, master)
+    rig = make_rig(stored={(0x1016, 1): watch})
+    master = rig.master
     rig.link.deliver(0x000, RESET_NODE)
     rig.run(ticks=2)
     assert master.sdo[0x1016][1].raw == watch

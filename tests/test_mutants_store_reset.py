@@ -9,11 +9,8 @@ from __future__ import annotations
 
 import struct
 
-from firmware_model import FULL_PROFILE, ServoNode
 from firmware_model.object_store import SDO_TIMEOUT_S
-from sim_bridge.rigid_joint import RigidJoint
-from sim_bridge.virtual_link import VirtualLink
-from tests.conftest import NODE_ID, Rig
+from tests.conftest import NODE_ID, make_rig
 from tests.sdo_frames import SDO_TX, abort_frame, exchange
 
 NAME = 0x1008  # device name: a segmented upload
@@ -45,14 +42,8 @@ def test_a_segmented_upload_cut_by_a_reset_node_starts_afresh(rig):
 
 
 def test_reset_communication_re_applies_the_stored_communication_objects_only():
-    joint = RigidJoint()
-    stored = [(0x6065, 0, 5000), (0x1017, 0, 20)]  # an application object first
-    node = ServoNode(NODE_ID, joint, profile=FULL_PROFILE, stored=stored)
-    link = VirtualLink([node], joint.step)
-    master = link.add_master(NODE_ID, FULL_PROFILE.eds)
-    link.power_on()
-    link.run(ticks=1)
-    rig = Rig(node, joint, link, master)
+    rig = make_rig(stored=[(0x6065, 0, 5000), (0x1017, 0, 20)])  # an application object first
+    master = rig.master
     master.sdo[0x6065].raw = 7000
     master.sdo[0x1017].raw = 0
     rig.link.deliver(0x000, bytes([0x82, NODE_ID]))  # reset communication
