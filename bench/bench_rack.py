@@ -72,7 +72,9 @@ def enabled_rack(sync_us: int, fitted: bool) -> tuple[Rack, can.BusABC]:
     return rack, host
 
 
-def run_case(sync_us: int, seconds: float, fitted: bool = False) -> dict:
+def run_case(sync_us: int, seconds: float, fitted: bool = False, profiler=None) -> dict:
+    """One case; ``profiler`` (a cProfile.Profile, for bench/profile_rack.py) is enabled for
+    the measured part only."""
     rack, host = enabled_rack(sync_us, fitted)
     wire = host.wire
     counts = [n.drive.params.counts_per_unit for n in rack.nodes]
@@ -96,9 +98,13 @@ def run_case(sync_us: int, seconds: float, fitted: bool = False) -> dict:
     wire.run_for(0.2)  # brakes open, motion under way
     frames0, syncs0 = wire.frames_delivered, rack.syncs
     wire.reset_load()
+    if profiler is not None:
+        profiler.enable()
     t0 = time.perf_counter()
     wire.run_for(seconds)
     wall = time.perf_counter() - t0
+    if profiler is not None:
+        profiler.disable()
     out = {
         "sync_period_ms": sync_us / 1000,
         "pdo_layout": "fitted (RPDO2 = 0x607A only, TPDO1 every 2nd SYNC)" if fitted
