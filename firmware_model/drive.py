@@ -113,17 +113,14 @@ class Drive:
         self.dt_us = servo_period_us
         self.dt = servo_period_us * 1e-6
         self.params = params or DriveParams()
-        self.options = OptionCodes()
-        self.sm = PowerStateMachine(self.options)
+        self.sm = PowerStateMachine(OptionCodes())  # (the node sets the drive's from its OD)
         self.brake = Brake()
         self.servo = ServoLaw()
         self.now_us = 0
         self.remote = False  # NMT operational: statusword bit 9
         # inputs from the bus
-        self.controlword = 0
         self.mode_requested = MODE_NONE
         self.target_position = 0.0  # unit (0x607A / counts_per_unit)
-        self.target_counts = 0
         self.torque_offset = 0.0  # N m (0x60B2)
         # state
         self.mode = MODE_NONE
@@ -174,7 +171,6 @@ class Drive:
     # ---- bus-side inputs ---------------------------------------------------------------------
     def write_controlword(self, cw: int) -> None:
         self._fast = False
-        self.controlword = cw
         self.halted = bool(cw & CW_HALT)
         prev_bit4 = self._last_cw_bit4
         self._last_cw_bit4 = bool(cw & 0x10)
@@ -194,9 +190,8 @@ class Drive:
             raise ValueError(f"mode of operation {mode} is not supported")
         self.mode_requested = mode
 
-    def set_target_position(self, value_units: float, counts: int) -> None:
+    def set_target_position(self, value_units: float) -> None:
         self.target_position = value_units
-        self.target_counts = counts
 
     def on_sync(self) -> None:
         """SYNC received (after the synchronous RPDOs have been applied)."""

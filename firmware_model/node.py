@@ -423,7 +423,7 @@ class ServoNode:
             node.drive.request_mode(v)
 
         def target(sub: int, v: int) -> None:
-            node.drive.set_target_position(v / cpu(), v)
+            node.drive.set_target_position(v / cpu())
 
         def torque_offset(sub: int, v: int) -> None:
             node.drive.torque_offset = v / 1000.0 * node.drive.params.rated_torque
@@ -530,11 +530,10 @@ class ServoNode:
         d.brake.engage_delay_us = v(0x2600, 2) * 1000
         opts = OptionCodes(quick_stop=v(0x605A), shutdown=v(0x605B),
                            disable_operation=v(0x605C), fault_reaction=v(0x605E))
-        d.options = opts
         d.sm.options = opts
         # from 0x607A itself: after a reset node it holds the stored or EDS value, not 0
         target = v(0x607A)
-        d.set_target_position(target / cpu, target)
+        d.set_target_position(target / cpu)
         d.torque_offset = v(0x60B2) / 1000.0 * rated
 
 

@@ -61,10 +61,9 @@ def test_each_parameter_object_reaches_the_drive_in_si_units():
     g = d.servo.gains
     assert (g.kp, g.kd, g.ki, g.integral_limit) == (111.0, 22.0, 333.0, 4.5)
     assert (d.brake.release_delay_us, d.brake.engage_delay_us) == (11_000, 22_000)
-    o = d.options
+    o = d.sm.options
     assert (o.quick_stop, o.shutdown, o.disable_operation, o.fault_reaction) == (5, 0, 0, 1)
-    assert d.sm.options is o
-    assert d.target_position == 1.5 and d.target_counts == 3000
+    assert d.target_position == 1.5
     assert d.torque_offset == pytest.approx(1.0)
     tr = p.tracks
     assert tr is not None and (tr.l1, tr.w1, tr.w2, tr.l2) == tuple(

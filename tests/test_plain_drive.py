@@ -163,7 +163,7 @@ def test_mapping_an_internal_object_is_refused_and_the_old_mapping_kept(plain):
     plain.master.sdo[0x6060].raw = 8
     plain.link.deliver(0x300 + NODE_ID, struct.pack("<i", 12345))
     plain.link.sync()
-    assert plain.drive.target_counts == 12345
+    assert plain.drive.target_position * plain.drive.params.counts_per_unit == 12345
 
 
 def test_the_full_drive_maps_the_torque_offset():
