@@ -532,8 +532,7 @@ class ServoNode:
                            disable_operation=v(0x605C), fault_reaction=v(0x605E))
         d.sm.options = opts
         # from 0x607A itself: after a reset node it holds the stored or EDS value, not 0
-        target = v(0x607A)
-        d.set_target_position(target / cpu)
+        d.set_target_position(v(0x607A) / cpu)
         d.torque_offset = v(0x60B2) / 1000.0 * rated
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import canopen
 import pytest
 
-from firmware_model import FULL_PROFILE, DriveProfile, ServoNode
+from firmware_model import DEFAULT_EDS, FULL_PROFILE, DriveProfile, ServoNode
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
 
@@ -34,6 +34,11 @@ class Rig:
         """Controlword by SDO, then one servo tick so the drive acts on it."""
         self.master.sdo[0x6040].raw = value
         self.run(ticks=1)
+
+    def write(self, objects: dict[int, int]) -> None:
+        """Each object (sub-index 0) by SDO, in order."""
+        for index, value in objects.items():
+            self.master.sdo[index].raw = value
 
     def enable(self, mode: int | None = None) -> None:
         if mode is not None:
@@ -93,6 +98,20 @@ class SlippingJoint:
 
     def step(self, dt: float) -> None:
         self.t += dt
+
+
+def eds_with_defaults(path, defaults: dict[str, str]):
+    """The node's default EDS written to ``path`` with the DefaultValue of each named section
+    (``"6065"``, ``"607Dsub1"``) replaced; returns ``path``."""
+    text = DEFAULT_EDS.read_text()
+    for name, value in defaults.items():
+        section = text.index(f"[{name}]")
+        end = text.index("\n[", section)
+        body = "\n".join(f"DefaultValue={value}" if line.startswith("DefaultValue=") else line
+                         for line in text[section:end].split("\n"))
+        text = text[:section] + body + text[end:]
+    path.write_text(text)
+    return path
 
 
 def ticks_until(rig: Rig, condition, limit: int = 5000) -> int:

@@ -13,7 +13,7 @@ from firmware_model.cia402 import State
 from firmware_model.drive import EMCY_FOLLOWING_ERROR, SEG_START, SEG_STOP, JointStatus
 from firmware_model.segments import LocationSegment
 from sim_bridge.rigid_joint import RigidJoint
-from tests.conftest import NODE_ID, SlippingJoint, make_rig, sent, ticks_until
+from tests.conftest import NODE_ID, SlippingJoint, eds_with_defaults, make_rig, sent, ticks_until
 from tests.test_mutants_pdo import TPDO1, operational, remap
 
 
@@ -43,9 +43,12 @@ def test_a_following_error_faults_exactly_0x6066_after_it_began(timeout_ms):
     assert d.error_code == EMCY_FOLLOWING_ERROR
 
 
-def segment_move(port=None, table=None):
+def segment_move(port=None, table=None, objects=None):
+    """A segment move started (its follower running), with ``objects`` written before the
+    enable."""
     rig = make_rig(port=port)
     rig.master.sdo[0x6065].raw = 2**31 - 1
+    rig.write(objects or {})
     rig.enable(mode=-1)
     d = rig.drive
     d.load_location_table(table or (LocationSegment.rest_to_rest(0.0, 0.5, 1000),))
@@ -105,14 +108,7 @@ def test_a_stored_target_position_is_the_target_after_a_reset_node():
 def test_a_default_the_drive_refuses_at_boot_is_logged_with_its_reason(tmp_path, caplog):
     from dataclasses import replace
 
-    from firmware_model import DEFAULT_EDS
-
-    text = DEFAULT_EDS.read_text()
-    section = text.index("[1014]")
-    end = text.index("\n[", section)
-    bad = text[:section] + text[section:end].replace("$NODEID+0x80", "$NODEID+0x580") + text[end:]
-    eds = tmp_path / "emcy_on_an_sdo_id.eds"
-    eds.write_text(bad)
+    eds = eds_with_defaults(tmp_path / "emcy_on_an_sdo_id.eds", {"1014": "$NODEID+0x580"})
     caplog.set_level("WARNING", logger="firmware_model.object_store")
     node = ServoNode(NODE_ID, RigidJoint(), profile=replace(FULL_PROFILE, eds=eds))
     node.power_on()

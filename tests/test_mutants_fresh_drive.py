@@ -4,8 +4,8 @@ from its own EDS has that EDS's defaults (a mutation run found both unchecked)."
 from __future__ import annotations
 
 from firmware_model import ServoNode
-from firmware_model.node import DEFAULT_EDS
 from sim_bridge.rigid_joint import RigidJoint
+from tests.conftest import eds_with_defaults
 
 
 def test_the_resting_point_of_a_fresh_node_is_0(rig):
@@ -14,13 +14,7 @@ def test_the_resting_point_of_a_fresh_node_is_0(rig):
 
 def test_a_node_built_from_its_own_eds_reads_that_eds_defaults(tmp_path):
     """``ServoNode(eds=...)`` replaces the profile's public EDS: its defaults are the node's."""
-    text = DEFAULT_EDS.read_text()
-    section = text.index("[6065]")
-    end = text.index("\n[", section)
-    body = "\n".join("DefaultValue=4321" if line.startswith("DefaultValue=") else line
-                     for line in text[section:end].split("\n"))
-    eds = tmp_path / "own.eds"
-    eds.write_text(text[:section] + body + text[end:])
+    eds = eds_with_defaults(tmp_path / "own.eds", {"6065": "4321"})
     node = ServoNode(3, RigidJoint(), eds=eds)
     node.power_on()
     assert node.store.value(0x6065) == 4321

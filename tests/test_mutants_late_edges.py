@@ -12,7 +12,7 @@ from firmware_model.drive import SEG_START, JointStatus
 from firmware_model.segments import LocationSegment
 from sim_bridge.rigid_joint import RigidJoint
 from sim_bridge.virtual_link import VirtualLink
-from tests.conftest import NODE_ID, SlippingJoint, emcys, make_rig, ticks_until
+from tests.conftest import NODE_ID, SlippingJoint, eds_with_defaults, emcys, make_rig, ticks_until
 
 
 def test_before_its_first_tick_a_drive_is_not_ready_to_switch_on():
@@ -87,18 +87,10 @@ def test_the_heartbeat_of_node_1_is_watched_like_any_other():
 def test_an_upside_down_default_limit_pair_is_refused_at_boot_and_logged(tmp_path, caplog):
     from dataclasses import replace
 
-    from firmware_model import DEFAULT_EDS, FULL_PROFILE
+    from firmware_model import FULL_PROFILE
 
-    text = DEFAULT_EDS.read_text()
-    for sub, value in (("1", "100"), ("2", "-100")):  # min 100 counts, max -100
-        section = text.index(f"[607Dsub{sub}]")
-        end = text.index("\n[", section)
-        body = "\n".join(f"DefaultValue={value}" if line.startswith("DefaultValue=") else line
-                         for line in text[section:end].split("\n"))
-        text = text[:section] + body + text[end:]
-    bad = text
-    eds = tmp_path / "limits_upside_down.eds"
-    eds.write_text(bad)
+    eds = eds_with_defaults(tmp_path / "limits_upside_down.eds",  # min 100 counts, max -100
+                            {"607Dsub1": "100", "607Dsub2": "-100"})
     caplog.set_level("WARNING", logger="firmware_model.object_store")
     node = ServoNode(NODE_ID, RigidJoint(), profile=replace(FULL_PROFILE, eds=eds))
     node.power_on()

@@ -5,13 +5,9 @@ move. A mutation run found each unchecked."""
 
 from __future__ import annotations
 
-from firmware_model.drive import SEG_START
-from firmware_model.segments import LocationSegment
 from tests.conftest import NODE_ID, sent, ticks_until
-
-
-def entry(node: int, ms: int) -> int:
-    return node << 16 | ms
+from tests.test_mutants_drive_edges import segment_move
+from tests.test_mutants_node_objects import entry
 
 
 def test_the_first_heartbeat_comes_one_period_after_0x1017_is_written(rig):
@@ -38,18 +34,8 @@ def test_node_1_watched_twice_is_refused(rig):
     assert rig.abort_code(0x1016, 2, entry(1, 200)) == 0x06040043
 
 
-def segment_move_running(rig):
-    rig.enable(mode=-1)
-    d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.3, 1000),))
-    d.segment_control(SEG_START)
-    rig.link.sync()
-    ticks_until(rig, lambda: d.follower is not None)
-    return d
-
-
-def test_the_mode_may_be_written_again_but_not_changed_during_a_segment_move(rig):
-    d = segment_move_running(rig)
+def test_the_mode_may_be_written_again_but_not_changed_during_a_segment_move():
+    rig, d = segment_move()
     rig.master.sdo[0x6060].raw = -1  # the mode it is in: taken
     assert rig.abort_code(0x6060, None, 1) == 0x08000022  # another: refused, state
     rig.run(ticks=2)

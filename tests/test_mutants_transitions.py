@@ -15,6 +15,7 @@ from firmware_model.cia402 import State
 from firmware_model.drive import SEG_START, JointStatus
 from firmware_model.segments import LocationSegment
 from tests.conftest import make_rig, ticks_until
+from tests.test_mutants_drive_edges import segment_move
 
 TARGET_REACHED, INTERNAL_LIMIT, SETPOINT_ACK, FOLLOWING_ERROR = 0x0400, 0x0800, 0x1000, 0x2000
 
@@ -193,12 +194,11 @@ def test_target_reached_in_mode_minus_1_is_terminated_only(rig):
     assert d.statusword & TARGET_REACHED
 
 
-def pinned(mode: int, **objects):
+def pinned(mode: int, objects: dict[int, int] | None = None):
     port = PinnedJoint()
     rig = make_rig(port=port)
     rig.master.sdo[0x6065].raw = 2**31 - 1  # no following error can fault
-    for index, value in objects.items():
-        rig.master.sdo[int(index[1:], 16)].raw = value
+    rig.write(objects or {})
     rig.enable(mode=mode)
     assert rig.drive.brake.is_open
     return rig, port
@@ -216,7 +216,7 @@ def test_halted_target_reached_at_exactly_the_standstill_velocity():
 
 
 def test_profile_position_reached_at_exactly_the_position_window():
-    rig, port = pinned(1, x6068=0)
+    rig, port = pinned(1, {0x6068: 0})
     port.pos = rig.drive.params.position_window  # the demand rests at 0
     rig.run(ticks=2)
     assert rig.drive.statusword & TARGET_REACHED
@@ -227,7 +227,7 @@ def test_profile_position_reached_at_exactly_the_position_window():
 
 @pytest.mark.parametrize("window_ms", [0, 5])
 def test_target_reached_comes_exactly_the_window_time_after_the_first_tick_in_it(window_ms):
-    rig, port = pinned(1, x6068=window_ms)
+    rig, port = pinned(1, {0x6068: window_ms})
     port.pos = 3 * rig.drive.params.position_window
     rig.run(ticks=2)
     assert not rig.drive.statusword & TARGET_REACHED
@@ -260,7 +260,7 @@ def test_a_saturated_servo_sets_internal_limit_in_profile_position():
 
 
 def test_the_servo_off_reports_no_following_error_and_starts_its_timer_afresh():
-    rig, port = pinned(8, x6066=1000)
+    rig, port = pinned(8, {0x6066: 1000})
     rig.master.sdo[0x6065].raw = 0  # any error is a following error
     port.pos = 0.01
     rig.run(ticks=2)
@@ -284,32 +284,23 @@ def test_the_servo_off_reports_no_following_error_and_starts_its_timer_afresh():
 
 
 # ---- a segment move's end, to the tick -----------------------------------------------------
-def segment_to(port, end: float, **objects):
-    rig = make_rig(port=port)
-    rig.master.sdo[0x6065].raw = 2**31 - 1
-    for index, value in objects.items():
-        rig.master.sdo[int(index[1:], 16)].raw = value
-    rig.enable(mode=-1)
-    d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, end, 20),))
-    d.segment_control(SEG_START)
-    rig.link.sync()
-    ticks_until(rig, lambda: d.follower is not None)
+def segment_to(port, end: float, objects: dict[int, int]):
+    rig, d = segment_move(port, (LocationSegment.rest_to_rest(0.0, end, 20),), objects)
     ticks_until(rig, lambda: not d.joint_status & JointStatus.RUNNING)  # the table's end
     return rig, d
 
 
 def test_a_settled_segment_move_terminates_exactly_the_window_time_after_its_end():
-    rig, d = segment_to(PinnedJoint(), 0.0, x6068=5)
+    rig, d = segment_to(PinnedJoint(), 0.0, {0x6068: 5})
     assert ticks_until(rig, lambda: d.joint_status & JointStatus.TERMINATED) == 5
     assert d.joint_status == JointStatus.STARTED | JointStatus.TERMINATED
 
 
 def test_a_segment_move_settles_at_exactly_the_window_and_the_standstill_velocity():
-    rig, d = segment_to(PinnedJoint(), 0.0, x6068=0)
+    rig, d = segment_to(PinnedJoint(), 0.0, {0x6068: 0})
     assert d.joint_status & JointStatus.TERMINATED  # (on the tick the table ended)
     port = PinnedJoint()
-    rig, d = segment_to(port, 0.0, x6068=3)
+    rig, d = segment_to(port, 0.0, {0x6068: 3})
     port.pos = d.params.position_window  # exactly at the edge of the window
     port.vel = d.params.standstill_velocity  # and exactly at standstill
     assert ticks_until(rig, lambda: d.joint_status & JointStatus.TERMINATED) <= 4
@@ -317,7 +308,7 @@ def test_a_segment_move_settles_at_exactly_the_window_and_the_standstill_velocit
 
 def test_a_segment_move_that_cannot_reach_its_end_is_an_error_exactly_at_0x2611():
     # standing still at 0, the end at 0.5: at standstill but not there
-    rig, d = segment_to(PinnedJoint(), 0.5, x2611=30)
+    rig, d = segment_to(PinnedJoint(), 0.5, {0x2611: 30})
     assert ticks_until(rig, lambda: d.joint_status & JointStatus.ERROR) == 30
     assert d.joint_status == JointStatus.STARTED | JointStatus.ERROR
     rig.run(0.05)
