@@ -78,4 +78,10 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
     if (target - d.position) * direction <= 0.0 and abs(v_new) <= 2.0 * c:
         d.position, d.velocity = target, 0.0  # on it or passed it at a crawl
         return True
+    if v_new == -v and abs(target - d.position) <= abs(v) * dt:
+        # A step that reversed at half a braking step's speed moved nothing: within c dt / 8
+        # of the target, braking by c alternates +-c/2 for ever. Land, no further than this
+        # step's speed covers.
+        d.position, d.velocity = target, 0.0
+        return True
     return False

@@ -11,7 +11,7 @@ import itertools
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from firmware_model.profile import Demand, profile_step, ramp_to_standstill
@@ -158,6 +158,9 @@ def test_degenerate_limits_are_taken_as_tiny_not_as_one():
 
 
 @settings(max_examples=60, deadline=None)
+# found by hypothesis: near the target the braking alternated +-c/2 and never arrived
+@example(p0=0.9188131800244836, target=-0.44597360082844495, v0=0.0, v_max=1.0,
+         accel=0.9188131800244836, decel=0.1)
 @given(p0=st.floats(-2, 2), target=st.floats(-2, 2), v0=st.floats(-0.5, 0.5),
        v_max=st.floats(0.05, 2.0), accel=st.floats(0.1, 5.0), decel=st.floats(0.1, 5.0))
 def test_any_move_arrives_exactly_within_its_limits(p0, target, v0, v_max, accel, decel):
