@@ -351,20 +351,20 @@ class ServoNode:
         for i in range(1, 9):
             s.live(0x1003, i, lambda i=i: node.emcy.history[i - 1]
                    if i <= len(node.emcy.history) else 0)
-        s.live(0x2310, 0, lambda: int(node.drive.joint_status))
-        s.live(0x2311, 0, lambda: node.drive.follower.loc_index
-               if node.drive.follower is not None else 0)
-        s.live(0x2315, 0, lambda: node.drive.follower.in_index
-               if node.drive.follower is not None else 0)
-        s.live(0x2312, 0, lambda: node.drive.then_tag)
-        s.live(0x2313, 0, lambda: node.drive.resting_point)
-        s.live(0x2314, 0, lambda: node.drive.inertia_control)
+        s.live(0x2310, 0, lambda: int(node.drive.segments.joint_status))
+        s.live(0x2311, 0, lambda: node.drive.segments.follower.loc_index
+               if node.drive.segments.follower is not None else 0)
+        s.live(0x2315, 0, lambda: node.drive.segments.follower.in_index
+               if node.drive.segments.follower is not None else 0)
+        s.live(0x2312, 0, lambda: node.drive.segments.then_tag)
+        s.live(0x2313, 0, lambda: node.drive.segments.resting_point)
+        s.live(0x2314, 0, lambda: node.drive.segments.inertia_control)
         s.live(0x2600, 3, lambda: int(node.drive.brake.state))
         s.live(0x60FE, 1, lambda: 1 if node.drive.brake.engaged_command else 0)
-        s.live(0x2101, 0, lambda: len(node.drive.location_table))
-        s.live(0x2201, 0, lambda: len(node.drive.inertia_table))
-        s.live(0x2100, 0, lambda: encode_location_table(node.drive.location_table))
-        s.live(0x2200, 0, lambda: encode_inertia_table(node.drive.inertia_table))
+        s.live(0x2101, 0, lambda: len(node.drive.segments.location_table))
+        s.live(0x2201, 0, lambda: len(node.drive.segments.inertia_table))
+        s.live(0x2100, 0, lambda: encode_location_table(node.drive.segments.location_table))
+        s.live(0x2200, 0, lambda: encode_inertia_table(node.drive.segments.inertia_table))
 
         # communication objects
         def sync_cob(sub: int, v: int) -> None:
@@ -418,7 +418,7 @@ class ServoNode:
         def mode(sub: int, v: int) -> None:
             if v not in node.profile.modes:
                 raise SdoAbortedError(ABORT_INVALID_VALUE)
-            if node.drive.follower is not None and v != node.drive.mode:
+            if node.drive.segments.follower is not None and v != node.drive.mode:
                 raise SdoAbortedError(ABORT_STATE)  # a segment move is running
             node.drive.request_mode(v)
 
@@ -452,9 +452,9 @@ class ServoNode:
         s.on_write(0x6060, mode, config=False)
         s.on_write(0x607A, target, config=False)
         s.on_write(0x60B2, torque_offset)
-        refusing(0x2100, lambda v: node.drive.load_location_table(
+        refusing(0x2100, lambda v: node.drive.segments.load_location_table(
             decode_location_table(v, cap)))
-        refusing(0x2200, lambda v: node.drive.load_inertia_table(
+        refusing(0x2200, lambda v: node.drive.segments.load_inertia_table(
             decode_inertia_table(v, cap)))
         refusing(0x2300, lambda v: node.drive.segment_control(v))
         refusing(0x2700, simulated_fault)

@@ -316,11 +316,11 @@ def test_all_joints_of_a_device_start_on_the_same_sync():
     masters[0].sdo[0x2300].raw = 1
     link.run(0.037)  # the second joint is started later, between the same two SYNCs
     masters[1].sdo[0x2300].raw = 1
-    assert all(n.drive.follower is None for n in nodes)
+    assert all(n.drive.segments.follower is None for n in nodes)
     link.sync()
-    assert all(n.drive.joint_status & JointStatus.RUNNING for n in nodes)
+    assert all(n.drive.segments.joint_status & JointStatus.RUNNING for n in nodes)
     link.run(0.2)
-    assert nodes[0].drive.follower.loc_elapsed_us == nodes[1].drive.follower.loc_elapsed_us
+    assert nodes[0].drive.segments.follower.loc_elapsed_us == nodes[1].drive.segments.follower.loc_elapsed_us
 
 
 def test_enable_operation_clears_internal_set_points():

@@ -85,7 +85,7 @@ def sdo_frame(draw) -> bytes:
 
 def snapshot(rig) -> tuple:
     d = rig.drive
-    return (copy.deepcopy(rig.node.store.data_store), d.location_table, d.inertia_table,
+    return (copy.deepcopy(rig.node.store.data_store), d.segments.location_table, d.segments.inertia_table,
             d.sm.state, rig.node.nmt.state)
 
 
@@ -137,7 +137,7 @@ def test_segment_tables_of_random_bytes_are_refused_and_keep_the_old_table(table
     else:  # accepted: it was a well-formed table after all, and that is what is stored
         decode, name = (decode_location_table, "location_table") if index == 0x2100 else \
             (decode_inertia_table, "inertia_table")
-        assert getattr(rig.drive, name) == decode(table, rig.node.store.value(0x2000))
+        assert getattr(rig.drive.segments, name) == decode(table, rig.node.store.value(0x2000))
 
 
 # ---- programs ------------------------------------------------------------------------------------

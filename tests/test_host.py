@@ -190,7 +190,7 @@ def test_segment_mode_starts_every_joint_on_the_same_sync(tmp_path):
         rt, go = start(robot)
         device = rt.start_move(rt.prepare_move(go), 0b111111)
         robot.clock.sleep(0.5)
-        elapsed = {n.drive.follower.loc_elapsed_us for n in robot.arm.nodes}
+        elapsed = {n.drive.segments.follower.loc_elapsed_us for n in robot.arm.nodes}
         assert len(elapsed) == 1 and elapsed.pop() > 0
         rt.wait(device, 5.0)
         assert {link.then_tag for link in robot.master.joints.values()} == {2}

@@ -51,10 +51,10 @@ def segment_move(port=None, table=None, objects=None):
     rig.write(objects or {})
     rig.enable(mode=-1)
     d = rig.drive
-    d.load_location_table(table or (LocationSegment.rest_to_rest(0.0, 0.5, 1000),))
+    d.segments.load_location_table(table or (LocationSegment.rest_to_rest(0.0, 0.5, 1000),))
     d.segment_control(SEG_START)
     rig.link.sync()
-    ticks_until(rig, lambda: d.follower is not None)
+    ticks_until(rig, lambda: d.segments.follower is not None)
     return rig, d
 
 
@@ -66,7 +66,7 @@ def test_a_segment_stop_that_never_stands_still_parks_on_the_tick_its_timeout_ru
     rig.run(0.1)
     d.segment_control(SEG_STOP)  # the stop begins now (its ramp on the next tick)
     assert ticks_until(rig, lambda: d.parked) == timeout_ms
-    assert d.joint_status & JointStatus.STOPPED
+    assert d.segments.joint_status & JointStatus.STOPPED
 
 
 def test_a_segment_stop_at_exactly_the_standstill_window_parks_at_once():

@@ -59,7 +59,7 @@ def armed(duration_ms: int):
     """A segment move armed (START written), in Operation enabled."""
     rig = make_rig()
     rig.enable(mode=-1)
-    rig.drive.load_location_table((LocationSegment.rest_to_rest(0.0, 0.05, duration_ms),))
+    rig.drive.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 0.05, duration_ms),))
     rig.drive.segment_control(SEG_START)
     return rig, rig.drive
 
@@ -68,8 +68,8 @@ def test_a_switch_while_a_segment_move_is_armed_ends_it_stopped():
     rig, d = armed(100)
     rig.master.sdo[0x6060].raw = 8  # armed, not running: the node lets the mode change
     rig.run(ticks=1)
-    assert not d.segment_armed and d.follower is None
-    assert d.joint_status == JointStatus.STOPPED
+    assert not d.segments.armed and d.segments.follower is None
+    assert d.segments.joint_status == JointStatus.STOPPED
 
 
 def test_a_switch_after_a_move_parked_the_joint_releases_the_brake():

@@ -23,8 +23,8 @@ def segment_move(control: InertiaControl):
     rig.enable(mode=-1)
     d = rig.drive
     d.servo.gains = ServoGains(kp=0.0, kd=0.0, ki=0.0)
-    d.load_location_table((MOVE,))
-    d.load_inertia_table((InertiaSegment(0.2, 0.3, 4.0, 1.5, 100, control),))
+    d.segments.load_location_table((MOVE,))
+    d.segments.load_inertia_table((InertiaSegment(0.2, 0.3, 4.0, 1.5, 100, control),))
     d.segment_control(SEG_START)
     rig.link.sync()
     return rig, d
@@ -35,7 +35,7 @@ def test_each_inertia_control_word_commands_its_own_torque(control):
     rig, d = segment_move(control)
     for _ in range(60):
         rig.run(ticks=1)
-        f = d.follower
+        f = d.segments.follower
         s = f.sample()
         want = {InertiaControl.FREE: 0.0,
                 InertiaControl.FORCE: s.gravity,
@@ -53,7 +53,7 @@ def test_the_servo_runs_in_drive_and_nodrive_and_not_in_free_or_force():
         d.servo.gains = ServoGains(kp=0.0, kd=100.0, ki=0.0)  # damping only: shows the servo
         rig.joint.qd = 0.5  # moving: a running servo damps it
         rig.run(ticks=1)
-        s = d.follower.sample()
+        s = d.segments.follower.sample()
         ff = {InertiaControl.DRIVE: s.inertia * s.acceleration + s.gravity,
               InertiaControl.FORCE: s.gravity}.get(control, 0.0)
         assert (abs(d.torque - ff) > 1.0) is servo_on, control
@@ -66,7 +66,7 @@ def slipping_segment_rig():
     rig.master.sdo[0x2611].raw = 300  # ms
     rig.enable(mode=-1)
     d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 1.0, 2000),))
+    d.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 1.0, 2000),))
     d.segment_control(SEG_START)
     rig.link.sync()
     rig.run(0.05)
@@ -77,9 +77,9 @@ def test_a_segment_stop_that_never_reaches_standstill_parks_at_the_stop_timeout(
     link, d = slipping_segment_rig()
     d.segment_control(SEG_STOP)
     link.run(0.25)
-    assert d.segment_stopping and not d.parked
+    assert d.segments.stopping and not d.parked
     link.run(0.1)
-    assert not d.segment_stopping and d.follower is None and d.parked
+    assert not d.segments.stopping and d.segments.follower is None and d.parked
 
 
 def test_following_error_flag_at_once_fault_after_0x6066():

@@ -60,7 +60,7 @@ def test_statusword_bits_per_mode():
     assert not sw & 0x0200  # NMT pre-operational: not remote
     rig.link.deliver(0x000, bytes([0x01, 3]))
     assert d.statusword & 0x0200
-    d.setpoint_ack, d.following_error_flag = True, True
+    d.modes[1].setpoint_ack, d.following_error_flag = True, True
     assert d.statusword & 0x3000 == 0x3000  # PP: set-point acknowledge, following error
     rig.master.sdo[0x6060].raw = 8
     rig.run(ticks=1)
@@ -101,7 +101,7 @@ def test_pp_target_reached_after_the_window_time_and_not_while_moving():
     rig.cw(0x1F)
     rig.cw(0x0F)
     seen_moving = False
-    while d._pp_target is not None:
+    while d.modes[1].target is not None:
         rig.run(ticks=1)
         seen_moving |= abs(d.demand.velocity) > 0
         assert d.statusword & 0x0400 == 0  # moving: not reached
@@ -140,7 +140,7 @@ def test_enable_starts_from_where_the_joint_is_and_fault_reset_clears_the_fault_
     rig.joint.q += 0.05  # the joint was moved by hand meanwhile
     rig.cw(0x0F)  # enable operation (4): demand from the actual position, no old set point
     assert d.demand.position == pytest.approx(d.position, abs=1e-9)
-    assert d._pp_target is None and d.setpoint_ack is False
+    assert d.modes[1].target is None and d.modes[1].setpoint_ack is False
     rig.master.sdo[0x2700].raw = 0x4310
     rig.run(0.5)  # the fault reaction (quick stop ramp, brake) runs to Fault
     assert d.sm.state == State.FAULT

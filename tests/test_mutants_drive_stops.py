@@ -81,7 +81,7 @@ def test_a_segment_stop_ramp_has_no_feed_forward():
     rig = make_rig()
     rig.enable(mode=-1)
     d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.5, 1000),))
+    d.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 0.5, 1000),))
     d.segment_control(SEG_START)
     rig.link.sync()
     rig.run(0.3)  # moving
@@ -89,7 +89,7 @@ def test_a_segment_stop_ramp_has_no_feed_forward():
     d.servo.gains = ServoGains(kp=0.0, kd=0.0, ki=0.0)
     for _ in range(20):
         rig.run(ticks=1)
-        assert d.segment_stopping and d.torque == 0.0
+        assert d.segments.stopping and d.torque == 0.0
 
 
 def test_csp_holds_a_load_when_every_tick_takes_the_general_path():

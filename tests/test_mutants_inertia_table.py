@@ -76,7 +76,7 @@ def test_malformed_inertia_tables_are_refused_by_sdo_and_the_old_table_stays():
         assert err.value.code == code, what
         assert rig.master.sdo[0x2200].raw == old, what
         assert rig.master.sdo[0x2201].raw == 2, what
-        assert rig.drive.inertia_table == tuple(GOOD), what
+        assert rig.drive.segments.inertia_table == tuple(GOOD), what
 
 
 def test_inertia_table_refused_while_a_segment_move_runs():

@@ -36,11 +36,11 @@ def test_a_second_halted_segment_move_is_timed_from_its_own_halt():
     d = rig.drive
     durations = []
     for _ in range(2):
-        d.load_location_table((LocationSegment.rest_to_rest(d.position, d.position + 0.5, 1000),))
+        d.segments.load_location_table((LocationSegment.rest_to_rest(d.position, d.position + 0.5, 1000),))
         d.segment_control(SEG_START)
         rig.run(0.1)  # (the second time the brake opens again first)
         rig.link.sync()
-        ticks_until(rig, lambda: d.joint_status & JointStatus.RUNNING)
+        ticks_until(rig, lambda: d.segments.joint_status & JointStatus.RUNNING)
         rig.run(0.1)  # the servo follows the table: no stop in progress
         rig.cw(0x10F)  # halt
         durations.append(ticks_until(rig, lambda: d.parked))  # after the stop's first tick

@@ -91,8 +91,8 @@ def test_live_objects_read_the_drive_in_bus_units():
            LocationSegment.rest_to_rest(0.02, 0.05, 60, then_tag=6))
     ine = (InertiaSegment(0.0, 0.1, 0.0, 0.0, 20, InertiaControl.DRIVE),
            InertiaSegment(0.0, 0.1, 0.0, 0.0, 100, InertiaControl.NODRIVE))
-    d.load_location_table(loc)
-    d.load_inertia_table(ine)
+    d.segments.load_location_table(loc)
+    d.segments.load_inertia_table(ine)
     d.segment_control(SEG_START)
     rig.link.sync()
     rig.run(0.04)  # in location segment 1 and inertia segment 1
@@ -105,7 +105,7 @@ def test_live_objects_read_the_drive_in_bus_units():
     assert sdo[0x60F4].raw == round(d.following_error * cpu)
     assert (sdo[0x2311].raw, sdo[0x2315].raw, sdo[0x2312].raw) == (1, 1, 5)
     assert sdo[0x2314].raw == int(InertiaControl.NODRIVE)
-    assert sdo[0x2310].raw == int(d.joint_status) == 0x03  # started, running
+    assert sdo[0x2310].raw == int(d.segments.joint_status) == 0x03  # started, running
     assert sdo[0x2600][3].raw == int(d.brake.state)
     assert sdo[0x60FE][1].raw == 0  # brake output off: released
     assert (sdo[0x2101].raw, sdo[0x2201].raw) == (2, 2)
@@ -114,7 +114,7 @@ def test_live_objects_read_the_drive_in_bus_units():
     assert len(sdo.upload(0x2200, 0)) == 48
     rig.run(1.0)  # terminated, parked
     assert sdo[0x2311].raw == 0 and sdo[0x2315].raw == 0  # no move: indices 0
-    assert sdo[0x2313].raw == pytest.approx(d.resting_point) and d.resting_point > 0.04
+    assert sdo[0x2313].raw == pytest.approx(d.segments.resting_point) and d.segments.resting_point > 0.04
     assert sdo[0x60FE][1].raw == 1  # brake applied
 
 

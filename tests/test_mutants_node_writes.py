@@ -39,4 +39,4 @@ def test_the_mode_may_be_written_again_but_not_changed_during_a_segment_move():
     rig.master.sdo[0x6060].raw = -1  # the mode it is in: taken
     assert rig.abort_code(0x6060, None, 1) == 0x08000022  # another: refused, state
     rig.run(ticks=2)
-    assert d.follower is not None and d.mode == -1
+    assert d.segments.follower is not None and d.mode == -1

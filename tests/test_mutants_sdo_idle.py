@@ -140,4 +140,4 @@ def test_a_segmented_download_shorter_than_announced_is_refused_whatever_its_las
                        + chunk + bytes(7 - len(chunk)))
         toggle ^= 0x10
     assert got == [abort_frame(0x2100, 0, 0x06070010)]
-    assert rig.drive.location_table == ()
+    assert rig.drive.segments.location_table == ()

@@ -22,8 +22,8 @@ def seg():
     rig = make_rig()
     rig.enable(mode=-1)
     assert rig.drive.sm.state == State.OPERATION_ENABLED and rig.drive.brake.is_open
-    rig.drive.load_location_table(MOVE)
-    rig.drive.load_inertia_table((InertiaSegment(0.0, 0.1, 0.0, 0.0, 100),))
+    rig.drive.segments.load_location_table(MOVE)
+    rig.drive.segments.load_inertia_table((InertiaSegment(0.0, 0.1, 0.0, 0.0, 100),))
     return rig
 
 
@@ -42,19 +42,19 @@ def test_undefined_and_contradictory_words_are_refused_and_change_nothing(seg):
     for word in (SEG_START | SEG_STOP, SEG_START | SEG_CLEAR):
         refused(lambda w=word: d.segment_control(w), ValueError,
                 "segment control: start cannot be combined with stop or clear")
-    assert d.location_table == MOVE and not d.segment_armed and d.follower is None
+    assert d.segments.location_table == MOVE and not d.segments.armed and d.segments.follower is None
 
 
 def test_stop_and_clear_while_idle_are_fine(seg):
     d = seg.drive
     d.segment_control(SEG_STOP)  # nothing running: nothing to stop
     d.segment_control(0)
-    assert d.joint_status == JointStatus(0) and d.location_table == MOVE
+    assert d.segments.joint_status == JointStatus(0) and d.segments.location_table == MOVE
     d.segment_control(SEG_STOP | SEG_CLEAR)
-    assert d.location_table == () and d.inertia_table == ()
-    d.load_location_table(MOVE)
+    assert d.segments.location_table == () and d.segments.inertia_table == ()
+    d.segments.load_location_table(MOVE)
     d.segment_control(SEG_CLEAR)
-    assert d.location_table == () and d.inertia_table == ()
+    assert d.segments.location_table == () and d.segments.inertia_table == ()
 
 
 def test_start_needs_operation_enabled_the_mode_and_a_table():
@@ -63,7 +63,7 @@ def test_start_needs_operation_enabled_the_mode_and_a_table():
     rig.master.sdo[0x6060].raw = -1
     for word in (0x06, 0x07):  # Switched on: no transition pending, not enabled
         rig.cw(word)
-    d.load_location_table(MOVE)
+    d.segments.load_location_table(MOVE)
     refused(lambda: d.segment_control(SEG_START), DriveRefusalError,
             "segment start needs Operation enabled")
     rig.cw(0x0F)
@@ -76,51 +76,51 @@ def test_start_needs_operation_enabled_the_mode_and_a_table():
     rig.run(ticks=1)
     d.segment_control(SEG_CLEAR)
     refused(lambda: d.segment_control(SEG_START), DriveRefusalError, "no location table loaded")
-    assert not d.segment_armed
+    assert not d.segments.armed
 
 
 def test_while_armed_or_running_tables_stay_and_a_second_start_is_refused(seg):
     d = seg.drive
     d.segment_control(SEG_START)
-    assert d.segment_armed and d.follower is None  # armed: starts on the next SYNC
+    assert d.segments.armed and d.segments.follower is None  # armed: starts on the next SYNC
     for _ in range(2):  # armed, then running
         refused(lambda: d.segment_control(SEG_START), DriveRefusalError,
                 "a segment move is already running")
         refused(lambda: d.segment_control(SEG_CLEAR), DriveRefusalError,
                 "cannot clear tables while a segment move is running")
-        refused(lambda: d.load_location_table(MOVE[:1]), DriveRefusalError,
+        refused(lambda: d.segments.load_location_table(MOVE[:1]), DriveRefusalError,
                 "cannot replace a table while a segment move is running")
-        refused(lambda: d.load_inertia_table(()), DriveRefusalError,
+        refused(lambda: d.segments.load_inertia_table(()), DriveRefusalError,
                 "cannot replace a table while a segment move is running")
         d.segment_control(0)  # no bits: nothing happens
-        assert d.location_table == MOVE
+        assert d.segments.location_table == MOVE
         seg.link.sync()
         seg.run(ticks=1)
-    assert d.follower is not None and not d.segment_armed
-    assert d.joint_status == JointStatus.STARTED | JointStatus.RUNNING
+    assert d.segments.follower is not None and not d.segments.armed
+    assert d.segments.joint_status == JointStatus.STARTED | JointStatus.RUNNING
 
 
 def test_a_whole_move_runs_to_termination_with_its_then_tags_and_parks(seg):
     d = seg.drive
-    d.then_tag = 99  # what a previous move left
+    d.segments.then_tag = 99  # what a previous move left
     d.segment_control(SEG_START)
     seg.link.sync()
-    assert d.then_tag == 0 and d.demand.position == pytest.approx(d.position)
+    assert d.segments.then_tag == 0 and d.demand.position == pytest.approx(d.position)
     tags = []
     for _ in range(100):
         seg.run(ticks=1)
-        if d.then_tag and (not tags or tags[-1] != d.then_tag):
-            tags.append(d.then_tag)
+        if d.segments.then_tag and (not tags or tags[-1] != d.segments.then_tag):
+            tags.append(d.segments.then_tag)
     assert tags == [3, 8]
-    assert d.joint_status & JointStatus.RUNNING == 0
+    assert d.segments.joint_status & JointStatus.RUNNING == 0
     seg.run(1.0)  # settle, then park
-    assert d.joint_status == JointStatus.STARTED | JointStatus.TERMINATED
-    assert d.follower is None and d.parked and d.brake.is_closed
-    assert d.resting_point == pytest.approx(0.1, abs=2e-3)
-    assert d.resting_point == pytest.approx(d.position, abs=1e-4)  # where it parked
+    assert d.segments.joint_status == JointStatus.STARTED | JointStatus.TERMINATED
+    assert d.segments.follower is None and d.parked and d.brake.is_closed
+    assert d.segments.resting_point == pytest.approx(0.1, abs=2e-3)
+    assert d.segments.resting_point == pytest.approx(d.position, abs=1e-4)  # where it parked
     assert d.statusword & 0x0400  # target reached = terminated
     d.segment_control(SEG_START)  # a new move releases the brake and starts afresh
-    assert not d.parked and d.joint_status == JointStatus(0)
+    assert not d.parked and d.segments.joint_status == JointStatus(0)
 
 
 def test_a_stop_mid_move_ramps_down_and_parks_stopped(seg):
@@ -130,12 +130,12 @@ def test_a_stop_mid_move_ramps_down_and_parks_stopped(seg):
     seg.run(0.03)
     at_stop, v_stop = d.demand.position, d.velocity  # (the ramp starts from the demand)
     d.segment_control(SEG_STOP)
-    assert not d.segment_armed and d.segment_stopping
-    assert d.joint_status == JointStatus.STARTED | JointStatus.STOPPED
+    assert not d.segments.armed and d.segments.stopping
+    assert d.segments.joint_status == JointStatus.STARTED | JointStatus.STOPPED
     seg.run(1.0)
-    assert d.follower is None and not d.segment_stopping and d.parked and d.brake.is_closed
+    assert d.segments.follower is None and not d.segments.stopping and d.parked and d.brake.is_closed
     decel = d.params.quick_stop_deceleration  # it ramps from where it was, at 0x6085
-    assert d.resting_point == pytest.approx(at_stop + v_stop ** 2 / (2 * decel), abs=2e-3)
+    assert d.segments.resting_point == pytest.approx(at_stop + v_stop ** 2 / (2 * decel), abs=2e-3)
     assert d.sm.state == State.OPERATION_ENABLED
 
 
@@ -145,8 +145,8 @@ def test_a_fault_mid_move_ends_it_in_error(seg):
     seg.link.sync()
     seg.run(0.02)
     d.raise_fault(0x5441)
-    assert d.joint_status == JointStatus.STARTED | JointStatus.ERROR
-    assert d.follower is None and not d.segment_stopping
+    assert d.segments.joint_status == JointStatus.STARTED | JointStatus.ERROR
+    assert d.segments.follower is None and not d.segments.stopping
     assert d.fault_codes == [0x5441] and d.error_code == 0x5441
     d.raise_fault(0x4310)  # a further fault while faulted: recorded, no transition
     assert d.fault_codes == [0x5441, 0x4310] and d.error_code == 0x4310
@@ -158,8 +158,8 @@ def test_an_armed_move_that_never_started_ends_with_a_fault_too(seg):
     d = seg.drive
     d.segment_control(SEG_START)
     d.raise_fault(0x5441)
-    assert not d.segment_armed
-    assert d.joint_status == JointStatus.ERROR
+    assert not d.segments.armed
+    assert d.segments.joint_status == JointStatus.ERROR
 
 
 def test_a_refused_0x2300_write_is_the_sdo_abort_and_its_reason_is_logged(seg, caplog):
@@ -178,8 +178,8 @@ def test_an_armed_move_waits_out_a_halt_before_it_starts(seg):
     seg.cw(0x010F)  # halt (bit 8)
     seg.link.sync()
     seg.run(ticks=2)
-    assert d.segment_armed and d.follower is None  # halted: not started
+    assert d.segments.armed and d.segments.follower is None  # halted: not started
     seg.cw(0x000F)
     seg.link.sync()
     seg.run(ticks=1)
-    assert d.follower is not None and not d.segment_armed
+    assert d.segments.follower is not None and not d.segments.armed

@@ -54,11 +54,11 @@ def moving_segment_rig(port=None):
     rig = make_rig(port=port)
     rig.master.sdo[0x6065].raw = 2**31 - 1
     rig.enable(mode=-1)
-    rig.drive.load_location_table((LocationSegment.rest_to_rest(0.0, 0.5, 1000),))
+    rig.drive.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 0.5, 1000),))
     rig.drive.segment_control(SEG_START)
     rig.link.sync()
     rig.run(0.3)
-    assert rig.drive.joint_status & JointStatus.RUNNING
+    assert rig.drive.segments.joint_status & JointStatus.RUNNING
     return rig, rig.drive
 
 
@@ -68,20 +68,20 @@ def test_a_parked_joint_holds_its_resting_point_while_the_brake_closes():
     d.segment_control(SEG_STOP)
     ticks_until(rig, lambda: d.parked)
     resting = rig.master.sdo[0x2313].raw
-    assert resting == pytest.approx(d.resting_point)
+    assert resting == pytest.approx(d.segments.resting_point)
     for _ in range(5):  # the joint slips on; the servo's demand stays where it was parked
         rig.run(ticks=1)
-        assert d.demand.position == d.resting_point
-    assert d.position > d.resting_point
+        assert d.demand.position == d.segments.resting_point
+    assert d.position > d.segments.resting_point
 
 
 def test_a_quick_stop_drops_the_segment_move_at_once():
     rig, d = moving_segment_rig()
     assert rig.master.sdo[0x2311].raw == 0  # one segment: index 0 ...
-    assert d.follower is not None  # ... of a running move
+    assert d.segments.follower is not None  # ... of a running move
     rig.cw(0x02)  # quick stop (transition 11)
     assert d.sm.state == State.QUICK_STOP_ACTIVE
-    assert d.follower is None and not d.segment_stopping  # the state machine's ramp takes over
+    assert d.segments.follower is None and not d.segments.stopping  # the state machine's ramp takes over
     assert rig.master.sdo[0x2310].raw == JointStatus.STARTED | JointStatus.STOPPED
 
 
@@ -89,14 +89,14 @@ def test_a_shutdown_mid_segment_move_drops_the_move_at_once():
     rig, d = moving_segment_rig()
     rig.cw(0x06)  # shutdown: transition 8 begins (pending), still Operation enabled
     assert d.sm.state == State.OPERATION_ENABLED and d.sm.pending is not None
-    assert d.follower is None and not d.segment_stopping
+    assert d.segments.follower is None and not d.segments.stopping
 
 
 def test_profile_position_after_a_segment_move_times_its_position_window_afresh():
     rig, d = moving_segment_rig()
     rig.master.sdo[0x6068].raw = 50  # position window time (ms)
     rig.run(2.0)
-    assert d.joint_status & JointStatus.TERMINATED  # settled and parked long ago
+    assert d.segments.joint_status & JointStatus.TERMINATED  # settled and parked long ago
     rig.master.sdo[0x6060].raw = 1
     rig.run(ticks=1)
     assert not rig.master.sdo[0x6041].raw & 0x0400  # in the window for 1 ms, not 50

@@ -132,9 +132,9 @@ def armed():
     rig = make_rig()
     rig.enable(mode=-1)
     d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.2, 500),))
+    d.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 0.2, 500),))
     d.segment_control(SEG_START)  # begins at the next SYNC, which does not come
-    assert d.segment_armed
+    assert d.segments.armed
     return rig, d
 
 
@@ -142,10 +142,10 @@ def test_an_armed_segment_start_is_dropped_by_disable_operation():
     rig, d = armed()
     rig.cw(0x07)
     ticks_until(rig, lambda: state_of(rig) == State.SWITCHED_ON)
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.1, 500),))  # not "running"
+    d.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 0.1, 500),))  # not "running"
     rig.link.sync()
     rig.run(0.05)
-    assert d.follower is None and d.joint_status == JointStatus.STOPPED
+    assert d.segments.follower is None and d.segments.joint_status == JointStatus.STOPPED
 
 
 def test_an_armed_segment_start_is_dropped_by_a_quick_stop_that_stays():
@@ -154,11 +154,11 @@ def test_an_armed_segment_start_is_dropped_by_a_quick_stop_that_stays():
     rig.cw(0x02)
     rig.run(0.1)
     assert state_of(rig) == State.QUICK_STOP_ACTIVE and rig.drive.sm.pending is None
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.1, 500),))
+    d.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 0.1, 500),))
     rig.cw(0x0F)  # back to Operation enabled (16): still nothing armed
     rig.link.sync()
     rig.run(0.05)
-    assert d.follower is None
+    assert d.segments.follower is None
     d.segment_control(SEG_START)  # not refused as "already running"
 
 
@@ -185,12 +185,12 @@ def test_target_reached_in_mode_minus_1_is_terminated_only(rig):
     rig.run(0.2)
     assert not rig.drive.statusword & TARGET_REACHED  # no move yet: nothing terminated
     d = rig.drive
-    d.load_location_table((LocationSegment.rest_to_rest(0.0, 0.0, 20),))
+    d.segments.load_location_table((LocationSegment.rest_to_rest(0.0, 0.0, 20),))
     d.segment_control(SEG_START)
     rig.link.sync()
     rig.run(ticks=2)
-    assert d.follower is not None and not d.statusword & TARGET_REACHED
-    ticks_until(rig, lambda: d.joint_status & JointStatus.TERMINATED)
+    assert d.segments.follower is not None and not d.statusword & TARGET_REACHED
+    ticks_until(rig, lambda: d.segments.joint_status & JointStatus.TERMINATED)
     assert d.statusword & TARGET_REACHED
 
 
@@ -286,33 +286,33 @@ def test_the_servo_off_reports_no_following_error_and_starts_its_timer_afresh():
 # ---- a segment move's end, to the tick -----------------------------------------------------
 def segment_to(port, end: float, objects: dict[int, int]):
     rig, d = segment_move(port, (LocationSegment.rest_to_rest(0.0, end, 20),), objects)
-    ticks_until(rig, lambda: not d.joint_status & JointStatus.RUNNING)  # the table's end
+    ticks_until(rig, lambda: not d.segments.joint_status & JointStatus.RUNNING)  # the table's end
     return rig, d
 
 
 def test_a_settled_segment_move_terminates_exactly_the_window_time_after_its_end():
     rig, d = segment_to(PinnedJoint(), 0.0, {0x6068: 5})
-    assert ticks_until(rig, lambda: d.joint_status & JointStatus.TERMINATED) == 5
-    assert d.joint_status == JointStatus.STARTED | JointStatus.TERMINATED
+    assert ticks_until(rig, lambda: d.segments.joint_status & JointStatus.TERMINATED) == 5
+    assert d.segments.joint_status == JointStatus.STARTED | JointStatus.TERMINATED
 
 
 def test_a_segment_move_settles_at_exactly_the_window_and_the_standstill_velocity():
     rig, d = segment_to(PinnedJoint(), 0.0, {0x6068: 0})
-    assert d.joint_status & JointStatus.TERMINATED  # (on the tick the table ended)
+    assert d.segments.joint_status & JointStatus.TERMINATED  # (on the tick the table ended)
     port = PinnedJoint()
     rig, d = segment_to(port, 0.0, {0x6068: 3})
     port.pos = d.params.position_window  # exactly at the edge of the window
     port.vel = d.params.standstill_velocity  # and exactly at standstill
-    assert ticks_until(rig, lambda: d.joint_status & JointStatus.TERMINATED) <= 4
+    assert ticks_until(rig, lambda: d.segments.joint_status & JointStatus.TERMINATED) <= 4
 
 
 def test_a_segment_move_that_cannot_reach_its_end_is_an_error_exactly_at_0x2611():
     # standing still at 0, the end at 0.5: at standstill but not there
     rig, d = segment_to(PinnedJoint(), 0.5, {0x2611: 30})
-    assert ticks_until(rig, lambda: d.joint_status & JointStatus.ERROR) == 30
-    assert d.joint_status == JointStatus.STARTED | JointStatus.ERROR
+    assert ticks_until(rig, lambda: d.segments.joint_status & JointStatus.ERROR) == 30
+    assert d.segments.joint_status == JointStatus.STARTED | JointStatus.ERROR
     rig.run(0.05)
-    assert d.parked and d.follower is None
+    assert d.parked and d.segments.follower is None
 
 
 # ---- SYNC loss -----------------------------------------------------------------------------

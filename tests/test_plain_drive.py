@@ -115,7 +115,7 @@ def test_internal_writes_are_refused_whole(plain):
             plain.master.sdo.open(0x2100, 0, "wb", size=len(table), block_transfer=True) as f:
         f.write(table)
     assert err.value.code == NOT_IN_OD
-    assert plain.drive.location_table == ()
+    assert plain.drive.segments.location_table == ()
     plain.link.deliver(SDO_RX, bytes([0xA4, 0x00, 0x21, 0, 127, 0, 0, 0]))  # block upload
     assert struct.unpack_from("<I", last_reply(plain), 4)[0] == NOT_IN_OD
     assert download_abort(plain, 0x2010, 1, struct.pack("<f", 1.0)) == NOT_IN_OD
