@@ -4,8 +4,9 @@ The same firmware can present itself as two different products, so that a master
 against more than one vendor's idea of a CiA 402 drive:
 
 * ``FULL_PROFILE`` (the default): hal-hil's own servo drive, ``configs/servo_drive.eds``, with
-  the manufacturer objects (segment tables, gains, warning tracks, brake timing) on the bus, the
-  segment-table mode -1, swing-time warning tracks, target reached (bit 10) in CSP and the
+  the manufacturer objects (segment tables, gains, warning tracks, brake timing) on the bus,
+  modes 0, 1 (profile position), 8 (CSP), 10 (cyclic synchronous torque) and the segment-table
+  mode -1, swing-time warning tracks, target reached (bit 10) in CSP and the
   manufacturer-specific "brake open" statusword bit 14.
 * ``PLAIN_PROFILE``: a standard-only drive, ``configs/plain_drive.eds``: CiA 301 / CiA 402
   objects only, modes 0, 1 and 8, no warning tracks (the master keeps the joint off its limits;
@@ -29,6 +30,8 @@ from pathlib import Path
 import canopen
 from canopen.objectdictionary import ODArray, ODRecord
 
+from firmware_model import object_map
+
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_EDS = CONFIGS / "servo_drive.eds"
 PLAIN_EDS = CONFIGS / "plain_drive.eds"
@@ -36,6 +39,7 @@ PLAIN_EDS = CONFIGS / "plain_drive.eds"
 MODE_NONE = 0
 MODE_PROFILE_POSITION = 1
 MODE_CSP = 8
+MODE_CST = 10
 MODE_SEGMENT_TABLE = -1
 
 
@@ -85,7 +89,7 @@ FULL_PROFILE = DriveProfile(
     name="full",
     eds=DEFAULT_EDS,
     internal_eds=None,
-    modes=frozenset({MODE_NONE, MODE_PROFILE_POSITION, MODE_CSP, MODE_SEGMENT_TABLE}),
+    modes=object_map.FULL.modes,  # (0x6502 is made from the same set)
     csp_target_reached=True,
     warning_tracks=True,
     brake_open_bit=14,
@@ -95,7 +99,7 @@ PLAIN_PROFILE = DriveProfile(
     name="plain",
     eds=PLAIN_EDS,
     internal_eds=DEFAULT_EDS,
-    modes=frozenset({MODE_NONE, MODE_PROFILE_POSITION, MODE_CSP}),
+    modes=object_map.PLAIN.modes,
     csp_target_reached=False,
     warning_tracks=False,
     brake_open_bit=None,
@@ -118,6 +122,6 @@ def profile_named(name: str) -> DriveProfile:
                        f"{', '.join(sorted(PROFILES))})") from None
 
 
-__all__ = ["DEFAULT_EDS", "FULL_PROFILE", "MODE_CSP", "MODE_NONE", "MODE_PROFILE_POSITION",
-           "MODE_SEGMENT_TABLE", "PLAIN_EDS", "PLAIN_PROFILE", "PROFILES", "DriveProfile",
-           "profile_named"]
+__all__ = ["DEFAULT_EDS", "FULL_PROFILE", "MODE_CSP", "MODE_CST", "MODE_NONE",
+           "MODE_PROFILE_POSITION", "MODE_SEGMENT_TABLE", "PLAIN_EDS", "PLAIN_PROFILE",
+           "PROFILES", "DriveProfile", "profile_named"]

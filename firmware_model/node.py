@@ -15,7 +15,6 @@ the EDS that masters load too: ``configs/servo_drive.eds``, or another per drive
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,8 +22,9 @@ from typing import Any
 from can import BusState
 from canopen.sdo import SdoAbortedError
 
-from firmware_model.cia402 import BRAKE_RELEASED_STATES, OptionCodes
-from firmware_model.drive import Drive, DriveParams, DriveRefusalError
+from firmware_model import node_objects
+from firmware_model.drive import Drive, DriveParams
+from firmware_model.drive_params import apply_params
 from firmware_model.drive_profile import DEFAULT_EDS, FULL_PROFILE, DriveProfile
 from firmware_model.emcy import EmcyProducer
 from firmware_model.nmt import (
@@ -36,22 +36,9 @@ from firmware_model.nmt import (
     NmtSlaveState,
     NmtState,
 )
-from firmware_model.object_store import (
-    ABORT_INVALID_VALUE,
-    ABORT_MAX_LESS_MIN,
-    ABORT_STATE,
-    ObjectStore,
-)
-from firmware_model.pdo import PdoEngine, is_restricted
+from firmware_model.object_store import ObjectStore
+from firmware_model.pdo import PdoEngine
 from firmware_model.port import JointPort
-from firmware_model.segments import (
-    TableError,
-    decode_inertia_table,
-    decode_location_table,
-    encode_inertia_table,
-    encode_location_table,
-)
-from firmware_model.swing_time import WarningTrackError, WarningTracks
 
 logger = logging.getLogger(__name__)
 
@@ -61,26 +48,7 @@ EMCY_SYNC_LOST = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (mon
 EMCY_CAN_PASSIVE = 0x8120  # CAN controller in error passive (CiA 301)
 EMCY_BUS_OFF_RECOVERED = 0x8140  # recovered from bus-off (CiA 301); also the bus-off fault
 
-# Objects the drive works from: a write marks its parameters for recomputation.
-PARAM_OBJECTS = (0x2010, 0x2400, 0x2500, 0x2600, 0x2610, 0x2611, 0x2000, 0x605A, 0x605B,
-                 0x605C, 0x605D, 0x605E, 0x6065, 0x6066, 0x6067, 0x6068, 0x6072, 0x6076,
-                 0x607D, 0x6081, 0x6083, 0x6084, 0x6085, 0x60C2, 0x608F)
-# Configuration refused while the power stage is enabled (CiA 402 "configuration allowed").
-LOCKED_WHEN_ENABLED = (0x2010, 0x608F)
-
 Transmit = Callable[[int, bytes], None]
-
-
-def _int32(x: float) -> int:
-    if x != x:
-        return 0
-    return max(-0x80000000, min(0x7FFFFFFF, round(x)))
-
-
-def _int16(x: float) -> int:
-    if x != x:
-        return 0
-    return max(-0x8000, min(0x7FFF, round(x)))
 
 
 class ServoNode:
@@ -115,13 +83,17 @@ class ServoNode:
         self._sync_lost_reported = False
         self.powered = False
         self.drive = self._new_drive()
-        self._params_dirty = True
-        self._bind()
+        self.params_dirty = True
+        node_objects.bind(self)
         # The drive's commissioning: parameters written in order through the normal checks,
         # then kept as its non-volatile values (restored by every reset node).
         writes = [(i, s, v) for (i, s), v in stored.items()] if isinstance(stored, dict) \
             else list(stored or [])
+        commands = node_objects.command_objects()
         for index, sub, value in writes:
+            if index in commands:
+                raise ValueError(f"node {node_id}: 0x{index:04X} is a command object, not a "
+                                 f"parameter: it cannot be stored")
             try:
                 self.store.write(index, sub, value)
             except SdoAbortedError as exc:
@@ -163,8 +135,8 @@ class ServoNode:
         self.pdo.reconfigure()
         self.pdo.compile()
         self.pdo.reset_counters()
-        self._params_dirty = True
-        self._sync_params()
+        self.params_dirty = True
+        self.sync_params()
         # Boot-up message, then pre-operational (CiA 301 7.2.8.2.2.1).
         self.transmit(0x700 + self.id, b"\x00")
         self.nmt.booted()
@@ -217,10 +189,16 @@ class ServoNode:
         if self.nmt.state != NmtState.OPERATIONAL:
             self.pdo.reset_counters()
 
+    def sync_params(self) -> None:
+        """Recompute the drive's SI parameters from the object dictionary, if one changed."""
+        if self.params_dirty:
+            self.params_dirty = False
+            apply_params(self.drive, self.store.value, self.profile)
+
     def sync_received(self) -> None:
         """SYNC: apply latched RPDOs, let the drive latch its set points."""
         self.pdo.compile()
-        self._sync_params()
+        self.sync_params()
         self._last_sync_us = self.now_us
         self._sync_lost_reported = False
         if self.nmt.state == NmtState.OPERATIONAL:
@@ -239,8 +217,8 @@ class ServoNode:
             return
         self.now_us += self.servo_period_us
         now = self.now_us
-        if self._params_dirty:
-            self._sync_params()
+        if self.params_dirty:
+            self.sync_params()
         if self.hb_period_us and now >= self._next_hb_us:
             self.transmit(0x700 + self.id, bytes((int(self.nmt.state),)))
             self._next_hb_us = now + self.hb_period_us
@@ -328,212 +306,5 @@ class ServoNode:
 
     def _on_fault_reset(self) -> None:
         self.emcy.clear(self.now_us)
-
-    # ---- object bindings ----------------------------------------------------------------------
-    def _bind(self) -> None:
-        s = self.store
-        node = self
-
-        def cpu() -> float:
-            return node.drive.params.counts_per_unit
-
-        s.live(0x6041, 0, lambda: node.drive.statusword)
-        s.live(0x6061, 0, lambda: node.drive.mode)
-        s.live(0x6062, 0, lambda: _int32(node.drive.set_point * cpu()))
-        s.live(0x6064, 0, lambda: _int32(node.drive.position * cpu()))
-        s.live(0x606C, 0, lambda: _int32(node.drive.velocity * cpu()))
-        s.live(0x6077, 0, lambda: _int16(
-            node.drive.torque / node.drive.params.rated_torque * 1000.0))
-        s.live(0x60F4, 0, lambda: _int32(node.drive.following_error * cpu()))
-        s.live(0x603F, 0, lambda: node.drive.error_code)
-        s.live(0x1001, 0, lambda: node.emcy.register)
-        s.live(0x1003, 0, lambda: len(node.emcy.history))
-        for i in range(1, 9):
-            s.live(0x1003, i, lambda i=i: node.emcy.history[i - 1]
-                   if i <= len(node.emcy.history) else 0)
-        s.live(0x2310, 0, lambda: int(node.drive.segments.joint_status))
-        s.live(0x2311, 0, lambda: node.drive.segments.follower.loc_index
-               if node.drive.segments.follower is not None else 0)
-        s.live(0x2315, 0, lambda: node.drive.segments.follower.in_index
-               if node.drive.segments.follower is not None else 0)
-        s.live(0x2312, 0, lambda: node.drive.segments.then_tag)
-        s.live(0x2313, 0, lambda: node.drive.segments.resting_point)
-        s.live(0x2314, 0, lambda: node.drive.segments.inertia_control)
-        s.live(0x2600, 3, lambda: int(node.drive.brake.state))
-        s.live(0x60FE, 1, lambda: 1 if node.drive.brake.engaged_command else 0)
-        s.live(0x2101, 0, lambda: len(node.drive.segments.location_table))
-        s.live(0x2201, 0, lambda: len(node.drive.segments.inertia_table))
-        s.live(0x2100, 0, lambda: encode_location_table(node.drive.segments.location_table))
-        s.live(0x2200, 0, lambda: encode_inertia_table(node.drive.segments.inertia_table))
-
-        # communication objects
-        def sync_cob(sub: int, v: int) -> None:
-            if v & 0x20000000 or (v & 0x7FF != 0x080 and is_restricted(v & 0x7FF)):
-                raise SdoAbortedError(ABORT_INVALID_VALUE)
-            node.sync_cob_id = v & 0x7FF
-
-        def emcy_cob(sub: int, v: int) -> None:
-            if v & 0x20000000 or is_restricted(v & 0x7FF):
-                raise SdoAbortedError(ABORT_INVALID_VALUE)
-            node.emcy.cob_id, node.emcy.enabled = v & 0x7FF, not v & 0x80000000
-
-        def emcy_inhibit(sub: int, v: int) -> None:
-            node.emcy.inhibit_us = v * 100
-
-        def producer(sub: int, v: int) -> None:
-            node.hb_period_us = v * 1000
-            node._next_hb_us = node.now_us + node.hb_period_us
-
-        def consumer(sub: int, v: int) -> None:
-            entries = [s.value(0x1016, i) for i in (1, 2)]
-            if sub in (1, 2):
-                entries[sub - 1] = v
-                ids = [(e >> 16) & 0x7F for e in entries if e & 0xFFFF and (e >> 16) & 0x7F]
-                if len(ids) != len(set(ids)):
-                    raise SdoAbortedError(0x06040043)  # one node watched twice
-            node.hb_consumer.configure(entries)
-
-        def error_history(sub: int, v: int) -> None:
-            if sub != 0 or v != 0:
-                raise SdoAbortedError(ABORT_INVALID_VALUE)  # only "0" (clear) may be written
-            node.emcy.history.clear()
-
-        def cycle_period(sub: int, v: int) -> None:
-            node.sync_period_us = v
-            node._last_sync_us = None  # monitoring starts with the next SYNC
-
-        s.on_write(0x1005, sync_cob)
-        s.on_write(0x1006, cycle_period)
-        s.on_write(0x1014, emcy_cob)
-        s.on_write(0x1015, emcy_inhibit)
-        s.on_write(0x1017, producer)
-        s.on_write(0x1016, consumer)
-        s.on_write(0x1003, error_history, config=False)
-
-        # command objects of the drive
-        def controlword(sub: int, v: int) -> None:
-            node._sync_params()  # a set point takes the limits written just before it
-            node.drive.write_controlword(v)
-
-        def mode(sub: int, v: int) -> None:
-            if v not in node.profile.modes:
-                raise SdoAbortedError(ABORT_INVALID_VALUE)
-            if node.drive.segments.follower is not None and v != node.drive.mode:
-                raise SdoAbortedError(ABORT_STATE)  # a segment move is running
-            node.drive.request_mode(v)
-
-        def target(sub: int, v: int) -> None:
-            node.drive.set_target_position(v / cpu())
-
-        def torque_offset(sub: int, v: int) -> None:
-            node.drive.torque_offset = v / 1000.0 * node.drive.params.rated_torque
-
-        def refusing(index: int, fn: Callable[[Any], None]) -> None:
-            """``fn(value)`` handles writes to ``index``; its refusal is the SDO abort, and its
-            reason (which the abort code cannot carry) goes to the log."""
-            def handler(sub: int, v: Any) -> None:
-                try:
-                    fn(v)
-                except (TableError, DriveRefusalError, ValueError) as exc:
-                    code = exc.abort_code if isinstance(exc, TableError) else \
-                        ABORT_STATE if isinstance(exc, DriveRefusalError) else ABORT_INVALID_VALUE
-                    logger.info("node %d: 0x%04X refused (abort 0x%08X): %s", node.id, index,
-                                code, exc)
-                    raise SdoAbortedError(code) from None
-            s.on_write(index, handler, config=False)
-
-        def simulated_fault(v: int) -> None:
-            node.drive.simulated_fault = v
-            if v:
-                node.drive.raise_fault(v)
-
-        cap = s.value(0x2000)
-        s.on_write(0x6040, controlword, config=False)
-        s.on_write(0x6060, mode, config=False)
-        s.on_write(0x607A, target, config=False)
-        s.on_write(0x60B2, torque_offset)
-        refusing(0x2100, lambda v: node.drive.segments.load_location_table(
-            decode_location_table(v, cap)))
-        refusing(0x2200, lambda v: node.drive.segments.load_inertia_table(
-            decode_inertia_table(v, cap)))
-        refusing(0x2300, lambda v: node.drive.segment_control(v))
-        refusing(0x2700, simulated_fault)
-        for index in PARAM_OBJECTS:
-            s.on_write(index, self._param_written(index))
-
-    def _param_written(self, index: int) -> Callable[[int, Any], None]:
-        node = self
-
-        def handler(sub: int, v: Any) -> None:
-            if isinstance(v, float) and not math.isfinite(v):
-                raise SdoAbortedError(ABORT_INVALID_VALUE)
-            if index in LOCKED_WHEN_ENABLED and node.drive.sm.state in BRAKE_RELEASED_STATES:
-                raise SdoAbortedError(ABORT_STATE)
-            if index == 0x2010 and sub == 1 and not v > 0.0:
-                raise SdoAbortedError(ABORT_INVALID_VALUE)
-            if index == 0x2400 and v < 0.0:
-                raise SdoAbortedError(ABORT_INVALID_VALUE)
-            if index == 0x2500 and sub in (1, 2, 3, 4):
-                vals = [node.store.value(0x2500, i) for i in (1, 2, 3, 4)]
-                vals[sub - 1] = v
-                try:
-                    WarningTracks(*vals)
-                except WarningTrackError:
-                    raise SdoAbortedError(ABORT_INVALID_VALUE) from None
-            if index == 0x607D and sub in (1, 2):
-                lo, hi = node.store.value(0x607D, 1), node.store.value(0x607D, 2)
-                lo, hi = (v, hi) if sub == 1 else (lo, v)
-                if lo > hi:
-                    raise SdoAbortedError(ABORT_MAX_LESS_MIN)
-            node._params_dirty = True
-
-        return handler
-
-    def _sync_params(self) -> None:
-        """Recompute the drive's SI parameters from the object dictionary."""
-        if not self._params_dirty:
-            return
-        self._params_dirty = False
-        v = self.store.value
-        d = self.drive
-        cpu = v(0x2010, 1)
-        rated = v(0x6076) / 1000.0
-        fe_window = v(0x6065)
-        lo, hi = v(0x607D, 1), v(0x607D, 2)
-        period_value, period_index = v(0x60C2, 1), v(0x60C2, 2)
-        p = DriveParams(
-            counts_per_unit=cpu,
-            rated_torque=rated,
-            tau_max=v(0x6072) / 1000.0 * rated,
-            following_error_window=math.inf if fe_window == 0xFFFFFFFF else fe_window / cpu,
-            following_error_timeout_us=v(0x6066) * 1000,
-            position_window=v(0x6067) / cpu,
-            position_window_time_us=v(0x6068) * 1000,
-            profile_velocity=v(0x6081) / cpu,
-            profile_acceleration=v(0x6083) / cpu,
-            profile_deceleration=v(0x6084) / cpu,
-            quick_stop_deceleration=v(0x6085) / cpu,
-            sw_min=-math.inf if lo == hi == 0 else lo / cpu,
-            sw_max=math.inf if lo == hi == 0 else hi / cpu,
-            tracks=WarningTracks(*(v(0x2500, i) for i in (1, 2, 3, 4)))
-            if self.profile.warning_tracks else None,
-            standstill_velocity=v(0x2610) / cpu,
-            stop_timeout_us=v(0x2611) * 1000,
-            halt_option=v(0x605D),
-            interpolation_period_us=max(1, round(period_value * 10.0 ** period_index * 1e6)),
-            segment_capacity=v(0x2000),
-        )
-        d.params = p
-        g = d.servo.gains
-        g.kp, g.kd, g.ki, g.integral_limit = (v(0x2400, i) for i in (1, 2, 3, 4))
-        d.brake.release_delay_us = v(0x2600, 1) * 1000
-        d.brake.engage_delay_us = v(0x2600, 2) * 1000
-        opts = OptionCodes(quick_stop=v(0x605A), shutdown=v(0x605B),
-                           disable_operation=v(0x605C), fault_reaction=v(0x605E))
-        d.sm.options = opts
-        # from 0x607A itself: after a reset node it holds the stored or EDS value, not 0
-        d.set_target_position(v(0x607A) / cpu)
-        d.torque_offset = v(0x60B2) / 1000.0 * rated
-
 
 __all__ = ["DEFAULT_EDS", "ServoNode"]

@@ -320,7 +320,8 @@ def test_all_joints_of_a_device_start_on_the_same_sync():
     link.sync()
     assert all(n.drive.segments.joint_status & JointStatus.RUNNING for n in nodes)
     link.run(0.2)
-    assert nodes[0].drive.segments.follower.loc_elapsed_us == nodes[1].drive.segments.follower.loc_elapsed_us
+    f0, f1 = (n.drive.segments.follower for n in nodes[:2])
+    assert f0.loc_elapsed_us == f1.loc_elapsed_us
 
 
 def test_enable_operation_clears_internal_set_points():

@@ -85,7 +85,8 @@ def sdo_frame(draw) -> bytes:
 
 def snapshot(rig) -> tuple:
     d = rig.drive
-    return (copy.deepcopy(rig.node.store.data_store), d.segments.location_table, d.segments.inertia_table,
+    return (copy.deepcopy(rig.node.store.data_store), d.segments.location_table,
+            d.segments.inertia_table,
             d.sm.state, rig.node.nmt.state)
 
 

@@ -36,7 +36,8 @@ def test_a_second_halted_segment_move_is_timed_from_its_own_halt():
     d = rig.drive
     durations = []
     for _ in range(2):
-        d.segments.load_location_table((LocationSegment.rest_to_rest(d.position, d.position + 0.5, 1000),))
+        d.segments.load_location_table(
+            (LocationSegment.rest_to_rest(d.position, d.position + 0.5, 1000),))
         d.segment_control(SEG_START)
         rig.run(0.1)  # (the second time the brake opens again first)
         rig.link.sync()

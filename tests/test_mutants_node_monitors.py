@@ -12,7 +12,7 @@ import can
 import pytest
 
 from firmware_model.cia402 import State
-from firmware_model.node import _int16, _int32
+from firmware_model.node_objects import _int16, _int32
 from tests.conftest import emcys, make_rig
 
 MASTER_HB = 0x700 + 0x7F  # the master's heartbeat, as the rig's 0x1016 is set below

@@ -114,7 +114,8 @@ def test_live_objects_read_the_drive_in_bus_units():
     assert len(sdo.upload(0x2200, 0)) == 48
     rig.run(1.0)  # terminated, parked
     assert sdo[0x2311].raw == 0 and sdo[0x2315].raw == 0  # no move: indices 0
-    assert sdo[0x2313].raw == pytest.approx(d.segments.resting_point) and d.segments.resting_point > 0.04
+    rest = d.segments.resting_point
+    assert sdo[0x2313].raw == pytest.approx(rest) and rest > 0.04
     assert sdo[0x60FE][1].raw == 1  # brake applied
 
 

@@ -42,7 +42,8 @@ def test_undefined_and_contradictory_words_are_refused_and_change_nothing(seg):
     for word in (SEG_START | SEG_STOP, SEG_START | SEG_CLEAR):
         refused(lambda w=word: d.segment_control(w), ValueError,
                 "segment control: start cannot be combined with stop or clear")
-    assert d.segments.location_table == MOVE and not d.segments.armed and d.segments.follower is None
+    assert d.segments.location_table == MOVE
+    assert not d.segments.armed and d.segments.follower is None
 
 
 def test_stop_and_clear_while_idle_are_fine(seg):
@@ -133,7 +134,8 @@ def test_a_stop_mid_move_ramps_down_and_parks_stopped(seg):
     assert not d.segments.armed and d.segments.stopping
     assert d.segments.joint_status == JointStatus.STARTED | JointStatus.STOPPED
     seg.run(1.0)
-    assert d.segments.follower is None and not d.segments.stopping and d.parked and d.brake.is_closed
+    assert d.segments.follower is None and not d.segments.stopping
+    assert d.parked and d.brake.is_closed
     decel = d.params.quick_stop_deceleration  # it ramps from where it was, at 0x6085
     assert d.segments.resting_point == pytest.approx(at_stop + v_stop ** 2 / (2 * decel), abs=2e-3)
     assert d.sm.state == State.OPERATION_ENABLED

@@ -81,7 +81,8 @@ def test_a_quick_stop_drops_the_segment_move_at_once():
     assert d.segments.follower is not None  # ... of a running move
     rig.cw(0x02)  # quick stop (transition 11)
     assert d.sm.state == State.QUICK_STOP_ACTIVE
-    assert d.segments.follower is None and not d.segments.stopping  # the state machine's ramp takes over
+    # the state machine's ramp takes over
+    assert d.segments.follower is None and not d.segments.stopping
     assert rig.master.sdo[0x2310].raw == JointStatus.STARTED | JointStatus.STOPPED
 
 

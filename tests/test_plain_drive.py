@@ -192,7 +192,7 @@ def test_segment_table_mode_is_refused(plain):
 
 
 def test_profile_modes_match_the_supported_drive_modes_object():
-    bits = {1: 0, 8: 7, -1: 16}
+    bits = {1: 0, 8: 7, 10: 9, -1: 16}  # CiA 402 6.3.3 (bit 16: manufacturer)
     for profile in (FULL_PROFILE, PLAIN_PROFILE):
         od = canopen.import_od(str(profile.eds), 1)
         mask = od[0x6502].default
