@@ -95,6 +95,10 @@ def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
 
 def write_actions(node: ServoNode) -> dict[str, Action]:
     """The write actions by name (``pdo`` is the PDO engine's own)."""
+    return _communication_actions(node) | _drive_actions(node)
+
+
+def _communication_actions(node: ServoNode) -> dict[str, Action]:
     s = node.store
 
     def sync_cob_id(sub: int, v: int) -> None:
@@ -132,6 +136,14 @@ def write_actions(node: ServoNode) -> dict[str, Action]:
         node.sync_period_us = v
         node._last_sync_us = None  # monitoring starts with the next SYNC
 
+    return {
+        "sync_cob_id": sync_cob_id, "cycle_period": cycle_period, "emcy_cob_id": emcy_cob_id,
+        "emcy_inhibit": emcy_inhibit, "heartbeat_consumer": heartbeat_consumer,
+        "heartbeat_producer": heartbeat_producer, "error_history": error_history,
+    }
+
+
+def _drive_actions(node: ServoNode) -> dict[str, Action]:
     def controlword(sub: int, v: int) -> None:
         node.sync_params()  # a set point takes the limits written just before it
         node.drive.write_controlword(v)
@@ -163,11 +175,8 @@ def write_actions(node: ServoNode) -> dict[str, Action]:
         if v:
             node.drive.raise_fault(v)
 
-    cap = s.value(0x2000)
+    cap = node.store.value(0x2000)
     return {
-        "sync_cob_id": sync_cob_id, "cycle_period": cycle_period, "emcy_cob_id": emcy_cob_id,
-        "emcy_inhibit": emcy_inhibit, "heartbeat_consumer": heartbeat_consumer,
-        "heartbeat_producer": heartbeat_producer, "error_history": error_history,
         "controlword": controlword, "mode": mode, "target_position": target_position,
         "target_torque": target_torque, "torque_offset": torque_offset,
         "location_table": refusing(node, 0x2100, lambda v: node.drive.segments

@@ -25,6 +25,7 @@ Data types are CiA 301 codes.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 BOOLEAN, I8, I16, I32, U8, U16, U32, REAL32, VSTRING, DOMAIN = (
@@ -150,15 +151,24 @@ def objects(variant: Variant = FULL) -> tuple[Obj, ...]:
     """Every object of ``variant``'s dictionary, by index (FULL: every object the firmware
     has; a profile's internal objects are those its own variant drops)."""
     objs: list[Obj] = []
-    add = objs.append
-    # ---- CiA 301 communication profile -------------------------------------------------------
+    for section in (_communication, _manufacturer, _device_profile):
+        section(objs.append, variant)
+    if variant.standard_only:
+        objs = [o for o in objs
+                if not 0x2000 <= o.index < 0x6000 and o.index not in NOT_STANDARD_ONLY]
+    return tuple(sorted(objs, key=lambda o: o.index))
+
+
+def _communication(add: Callable[[Obj], None], variant: Variant) -> None:
+    """CiA 301: the communication profile area (0x1000-0x1FFF)."""
     add(var(0x1000, "Device type", U32, "ro", "0x00020192"))
     add(var(0x1001, "Error register", U8, "ro", "0", pdo=True, read="error_register"))
-    add(group(0x1003, "Pre-defined error field", "array",
-              {i: Var(f"Standard error field {i}", U32, "ro", "0", read="error_field")
-               for i in range(1, 9)}, write="error_history"))
-    objs[-1].subs[0] = Var("Number of errors", U8, "rw", "0", read="error_count")
-    objs[-1].command = True
+    history = group(0x1003, "Pre-defined error field", "array",
+                    {i: Var(f"Standard error field {i}", U32, "ro", "0", read="error_field")
+                     for i in range(1, 9)}, write="error_history")
+    history.subs[0] = Var("Number of errors", U8, "rw", "0", read="error_count")
+    history.command = True  # only "0" (clear the history) may be written
+    add(history)
     add(var(0x1005, "COB-ID SYNC", U32, "rw", "0x00000080", write="sync_cob_id"))
     add(var(0x1006, "Communication cycle period", U32, "rw", "0", write="cycle_period"))
     add(var(0x1007, "Synchronous window length", U32, "rw", "0"))
@@ -198,7 +208,9 @@ def objects(variant: Variant = FULL) -> tuple[Obj, ...]:
             obj.subs[0] = Var("Number of mapped objects", U8, "rw", str(len(entries)))
             add(obj)
 
-    # ---- manufacturer-specific: hal-hil drive objects ----------------------------------------
+
+def _manufacturer(add: Callable[[Obj], None], variant: Variant) -> None:
+    """hal-hil's manufacturer-specific objects (0x2000-0x5FFF)."""
     add(var(0x2000, "Segment table capacity", U16, "ro", "64", write="param"))
     add(group(0x2010, "Joint unit scaling", "record", {
         1: Var("Counts per SI unit", REAL32, "rw", "1000000.0"),
@@ -243,7 +255,9 @@ def objects(variant: Variant = FULL) -> tuple[Obj, ...]:
     add(var(0x2610, "Standstill velocity window (counts/s)", U32, "rw", "2000", write="param"))
     add(var(0x2611, "Stop timeout (ms)", U16, "rw", "2000", write="param"))
 
-    # ---- CiA 402 device profile --------------------------------------------------------------
+
+def _device_profile(add: Callable[[Obj], None], variant: Variant) -> None:
+    """CiA 402: the drive profile's objects (0x6000-)."""
     add(var(0x603F, "Error code", U16, "ro", "0", pdo=True, read="error_code"))
     add(var(0x6007, "Abort connection option code", I16, "rw", "1", low="0", high="3"))
     add(var(0x6040, "Controlword", U16, "rw", "0", pdo=True, write="controlword", command=True))
@@ -307,10 +321,6 @@ def objects(variant: Variant = FULL) -> tuple[Obj, ...]:
     }))
     add(var(0x6502, "Supported drive modes", U32, "ro",
             f"0x{supported_modes_mask(variant.modes):08X}"))
-    if variant.standard_only:
-        objs = [o for o in objs
-                if not 0x2000 <= o.index < 0x6000 and o.index not in NOT_STANDARD_ONLY]
-    return tuple(sorted(objs, key=lambda o: o.index))
 
 
 def find(index: int, variant: Variant = FULL) -> Obj | None:
