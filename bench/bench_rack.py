@@ -16,7 +16,6 @@ Run:  python bench/bench_rack.py [--seconds 5] [--repeat 3]
 from __future__ import annotations
 
 import argparse
-import contextlib
 import itertools
 import json
 import math
@@ -81,18 +80,27 @@ def run_case(sync_us: int, seconds: float, fitted: bool = False, profiler=None) 
     base = [n.drive.position for n in rack.nodes]
     k = [0]
 
+    # the host's part is kept lean (precompiled packing, no context manager per frame): what
+    # it costs is counted in the real-time factor but is not the rack's
+    rpdo2 = struct.Struct("<i" if fitted else "<ih").pack
+    pad = () if fitted else (0,)
+    cob_ids = [0x300 + n.id for n in rack.nodes]
+    send, message, sin, two_pi = host.send, can.Message, math.sin, 2 * math.pi
+
     def sync() -> None:
         t = k[0] * sync_us * 1e-6
         k[0] += 1
-        with contextlib.suppress(can.CanError):
-            host.send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
-        for i, n in enumerate(rack.nodes):
-            target = base[i] + 0.05 * math.sin(2 * math.pi * 0.5 * t + i)
-            data = struct.pack("<i" if fitted else "<ih", round(target * counts[i]),
-                               *(() if fitted else (0,)))
-            with contextlib.suppress(can.CanError):  # saturated bus: transmit queue full
-                host.send(can.Message(arbitration_id=0x300 + n.id, is_extended_id=False,
-                                      data=data))
+        try:  # noqa: SIM105 (not contextlib.suppress: a context manager per frame)
+            send(message(arbitration_id=0x080, data=b"", is_extended_id=False))
+        except can.CanError:  # saturated bus: transmit queue full
+            pass
+        for i, cob_id in enumerate(cob_ids):
+            target = base[i] + 0.05 * sin(two_pi * 0.5 * t + i)
+            try:  # noqa: SIM105
+                send(message(arbitration_id=cob_id, is_extended_id=False,
+                             data=rpdo2(round(target * counts[i]), *pad)))
+            except can.CanError:
+                pass
 
     wire.call_every(sync_us * 1000, sync)
     wire.run_for(0.2)  # brakes open, motion under way

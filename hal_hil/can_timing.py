@@ -6,13 +6,14 @@ CRC delimiter, ACK slot and delimiter, seven EOF bits and three bits of interfra
 are not stuffed. Knowing the real stuffed length lets the bus model time frames and report load
 honestly instead of assuming a fixed worst case.
 
-The bus model asks this for every frame, so the data bytes go through precomputed tables (CRC
-and stuffing state per byte); :func:`frame_bits_reference` is the plain bit-by-bit definition
-the tables are tested against.
+The bus model asks this for every frame, so the data and the CRC go through precomputed tables
+(CRC per 16 bits; stuff bits and the stuffing state per 16 data bits and per CRC);
+:func:`frame_bits_reference` is the plain bit-by-bit definition the tables are tested against.
 """
 
 from __future__ import annotations
 
+import struct
 from functools import lru_cache
 
 _POLY = 0x4599
@@ -54,42 +55,95 @@ for _i in range(256):
         _crc = ((_crc << 1) ^ _POLY) if _crc & 0x4000 else (_crc << 1)
         _crc &= 0x7FFF
     _CRC_TABLE.append(_crc)
-# stuffing per byte from each state (run bit 0/1, run length 1..4): (stuffed, new state)
-_STUFF_TABLE = {(rb, rl): [_stuff_bits((rb, rl), _bits(byte, 8)) for byte in range(256)]
-                for rb in (0, 1) for rl in range(1, 5)}
+# ... and 16 bits at a time: crc' = T16[(crc << 1) ^ chunk] (the register, 15 bits, is XORed
+# into the chunk's top). From a zero register the CRC is linear in the bits, so the 2^16 table
+# is the XOR of one for the high byte and one for the low byte.
+_CRC_HI = [_crc15_bits(0, _bits(_i << 8, 16)) for _i in range(256)]
+_CRC_LO = [_crc15_bits(0, _bits(_i, 16)) for _i in range(256)]
+_CRC16 = [_h ^ _lo for _h in _CRC_HI for _lo in _CRC_LO]
 
 
-def _crc_byte(crc: int, byte: int) -> int:
-    return ((crc << 8) & 0x7FFF) ^ _CRC_TABLE[((crc >> 7) ^ byte) & 0xFF]
+# A stuffing state (the last bit, how many equal bits end the stream: 1..4 once a bit is in) is
+# one small int, 4 * run bit + run - 1, so that a table entry can carry it: entry = stuff bits
+# << 3 | next state. Tables per state over 7 and 8 bits are made bit by bit; those over 15 bits
+# (the CRC) and 16 (two data bytes) from them: for each state and high part, the 8-bit row of
+# the state it leaves, with the high part's stuff bits added to every entry.
+def _state(run_bit: int, run: int) -> int:
+    return 4 * run_bit + run - 1
+
+
+def _stuff_table(width: int) -> bytes:
+    table = bytearray(8 << width)
+    for rb in (0, 1):
+        for rl in range(1, 5):
+            for v in range(1 << width):
+                s, (nrb, nrl) = _stuff_bits((rb, rl), _bits(v, width))
+                table[_state(rb, rl) << width | v] = s << 3 | _state(nrb, nrl)
+    return bytes(table)
+
+
+_STUFF8 = _stuff_table(8)
+_STUFF7 = _stuff_table(7)
+_PLUS = [bytes((e + (k << 3)) & 0xFF for e in range(256)) for k in range(32)]
+
+
+def _stuff_wide(high: bytes, high_width: int) -> bytes:
+    rows = [_STUFF8[s << 8:(s + 1) << 8] for s in range(8)]
+    return b"".join(rows[e & 7].translate(_PLUS[e >> 3])
+                    for e in (high[s << high_width | v]
+                              for s in range(8) for v in range(1 << high_width)))
+
+
+_STUFF16 = _stuff_wide(_STUFF8, 8)  # two data bytes
+_STUFF15 = _stuff_wide(_STUFF7, 7)  # the CRC
+_WORDS = [struct.Struct(">" + "H" * (n // 2)).unpack_from for n in range(9)]
+_FIXED_BITS = 15 + 1 + 2 + 7 + 3  # CRC, its delimiter, ACK slot and delimiter, EOF, intermission
 
 
 @lru_cache(maxsize=8192)
-def _header(can_id: int, dlc: int, extended: bool, remote: bool
-            ) -> tuple[int, int, int, tuple[int, int]]:
-    """(header bit count, CRC after the header, stuff bits in it, stuffing state)."""
+def _header(can_id: int, dlc: int, extended: bool, remote: bool) -> tuple[int, int, int]:
+    """(the frame's bits but the stuff bits after its header, CRC after the header, stuffing
+    state after it): everything a frame's identifier, DLC and kind fix."""
     if extended:
         head = [0, *_bits(can_id >> 18, 11), 1, 1, *_bits(can_id & 0x3FFFF, 18),
                 int(remote), 0, 0]
     else:
         head = [0, *_bits(can_id, 11), int(remote), 0, 0]
     head += _bits(dlc, 4)
-    stuffed, state = _stuff_bits((-1, 0), head)
-    return len(head), _crc15_bits(0, head), stuffed, state
+    stuffed, (run_bit, run) = _stuff_bits((-1, 0), head)
+    payload = 0 if remote else 8 * dlc
+    return (len(head) + payload + _FIXED_BITS + stuffed, _crc15_bits(0, head),
+            _state(run_bit, run))
 
 
-def frame_bits(can_id: int, data: bytes, extended: bool = False, remote: bool = False) -> int:
-    """Bits a frame occupies on the bus, including stuffing and the 3-bit interframe space."""
-    n_head, crc, stuffed, state = _header(can_id, len(data), extended, remote)
-    n = n_head
-    if not remote:
-        table = _STUFF_TABLE
-        for byte in data:
-            crc = _crc_byte(crc, byte)
-            s, state = table[state][byte]
-            stuffed += s
-        n += 8 * len(data)
-    s, _ = _stuff_bits(state, _bits(crc, 15))
-    return n + 15 + stuffed + s + 1 + 2 + 7 + 3
+def frame_bits(can_id: int, data: bytes | bytearray, extended: bool = False,
+               remote: bool = False) -> int:
+    """Bits a frame occupies on the bus, including stuffing and the 3-bit interframe space.
+
+    The bus asks this once per frame it carries, so the data go two bytes at a time (one CRC
+    and one stuffing look-up each; an odd last byte on its own) and the CRC's stuffing is one
+    look-up."""
+    k = len(data)
+    n, crc, s = _header(can_id, k, extended, remote)
+    if not remote and k:
+        crc16, stuff16 = _CRC16, _STUFF16
+        for c in _WORDS[k](data) if k <= 8 else _words(data):
+            crc = crc16[(crc << 1) ^ c]
+            e = stuff16[s << 16 | c]
+            n += e >> 3
+            s = e & 7
+        if k & 1:
+            byte = data[-1]
+            crc = ((crc << 8) & 0x7FFF) ^ _CRC_TABLE[((crc >> 7) ^ byte) & 0xFF]
+            e = _STUFF8[s << 8 | byte]
+            n += e >> 3
+            s = e & 7
+    return n + (_STUFF15[s << 15 | crc] >> 3)
+
+
+def _words(data: bytes | bytearray) -> tuple[int, ...]:
+    """Big-endian 16-bit words of ``data`` (a longer payload than classic CAN's 8 bytes)."""
+    return struct.unpack_from(">" + "H" * (len(data) // 2), data)
 
 
 def frame_bits_reference(can_id: int, data: bytes, extended: bool = False,

@@ -21,7 +21,8 @@ delivered message: the virtual-time way) or read with ``bus.recv()``, which retu
 been delivered and never waits (there is no wall time to wait for).
 
 Faults and error states (``FaultRule``; a controller's counters, error frames, bus-off and
-recovery): ``sim_bridge/wire_faults.py``.
+recovery): ``sim_bridge/wire_faults.py``. Arbitration's queue: ``sim_bridge/wire_queue.py``;
+timers: ``sim_bridge/wire_timers.py``.
 
 Not modelled: errors on an idle bus or on error frames, overload frames, and ACK errors: a frame
 always has an acknowledging receiver, as with python-can's virtual bus.
@@ -33,7 +34,6 @@ with the same channel name share one wire. ``get_channel(name)`` returns the wir
 from __future__ import annotations
 
 import heapq
-import itertools
 from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -43,6 +43,8 @@ import can
 from hal_hil.can_timing import frame_bits
 from sim_bridge import can_errors as ce
 from sim_bridge.wire_faults import CanController, ErrorStates, FaultRule
+from sim_bridge.wire_queue import Pending, PendingFrames
+from sim_bridge.wire_timers import VirtualTimers
 
 Listener = Callable[[can.Message], None]
 StateListener = Callable[[Any, can.BusState], None]
@@ -62,33 +64,30 @@ def remove_channel(name: str) -> None:
     _CHANNELS.pop(name, None)
 
 
-# A frame waiting for the wire: (ready_ns, arbitration id, seq, duration_ns, msg, sender bus,
-# controller). A plain tuple, so the heap compares in C; seq is unique, so msg is never compared.
-_Pending = tuple
 _Hit = tuple  # (rule, ns the errored frame holds the wire)
 
-class VirtualCanChannel(ErrorStates):
+
+class VirtualCanChannel(ErrorStates, VirtualTimers):
     """One CAN wire with a virtual clock."""
 
     def __init__(self, name: str, bitrate: int = 1_000_000) -> None:
         if bitrate <= 0:
             raise ValueError(f"bitrate must be positive, got {bitrate}")
+        VirtualTimers.__init__(self)
         self.name = name
         self.bitrate = bitrate
         self.now_ns = 0
         self.buses: list[InProcessBus] = []
         self.monitors: list[Listener] = []  # see every frame (loggers, bus-load meters)
         self.faults: list[FaultRule] = []
-        self._pending: list[_Pending] = []
-        self._timers: list[tuple[int, int, Callable[[], None]]] = []
-        self._seq = itertools.count()
+        self._pending = PendingFrames()
         self._bus_free_ns = 0
         self._busy_ns = 0
         self._load_since_ns = 0
         self._delivering = False
         self._flushing = False
         self._background = False  # a connection made with background=True is on (see flush)
-        self._ns_cache: dict[tuple, int] = {}
+        self._ns_of_bits: dict[int, int] = {}  # frame bits -> ns at this bitrate
         self._next: tuple | None = None  # arbitration result, until it changes
         self._nfaults = 0  # len(faults) when _next was computed: a new rule invalidates it
         self._controllers: list[CanController] = []
@@ -110,43 +109,23 @@ class VirtualCanChannel(ErrorStates):
     def now(self) -> float:
         return self.now_ns * 1e-9
 
-    def call_at(self, t_ns: int, fn: Callable[[], None]) -> None:
-        heapq.heappush(self._timers, (t_ns, next(self._seq), fn))
-
-    def call_every(self, period_ns: int, fn: Callable[[], None],
-                   start_ns: int | None = None) -> Callable[[], None]:
-        """Call ``fn`` every ``period_ns``; returns a function that cancels it."""
-        alive = [True]
-
-        def fire(t: int) -> None:
-            if not alive[0]:
-                return
-            self.call_at(t + period_ns, lambda: fire(t + period_ns))
-            fn()
-
-        first = self.now_ns + period_ns if start_ns is None else start_ns
-        self.call_at(first, lambda: fire(first))
-
-        def cancel() -> None:
-            alive[0] = False
-
-        return cancel
-
     def run_until(self, t_ns: int) -> None:
         """Let virtual time pass until ``t_ns``: timers and frames in time order. Frames sent
         meanwhile (by timers or listeners) queue for the wire; none ends after ``t_ns``."""
         was = self._flushing
         self._flushing = True
+        timers, pending = self._timers, self._pending
         try:
             while True:
-                t_frame = self._next_frame_end()
-                t_timer = self._timers[0][0] if self._timers else None
-                if t_timer is not None and t_timer <= t_ns and (
-                        t_frame is None or t_timer < t_frame):
-                    _, _, fn = heapq.heappop(self._timers)
-                    self.now_ns = max(self.now_ns, t_timer)
-                    fn()
-                    continue
+                t_frame = self._arbitrate()[2] if pending else None
+                if timers:
+                    t_timer = timers[0][0]
+                    if t_timer <= t_ns and (t_frame is None or t_timer < t_frame):
+                        fn = heapq.heappop(timers)[2]
+                        if t_timer > self.now_ns:
+                            self.now_ns = t_timer
+                        fn()
+                        continue
                 if t_frame is not None and t_frame <= t_ns:
                     self._deliver_next()
                     continue
@@ -160,12 +139,11 @@ class VirtualCanChannel(ErrorStates):
 
     # ---- the wire ---------------------------------------------------------------------------
     def frame_ns(self, msg: can.Message) -> int:
-        key = (msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_remote_frame)
-        ns = self._ns_cache.get(key)
+        """How long ``msg`` holds the wire: its exact stuffed length at the bitrate."""
+        bits = frame_bits(msg.arbitration_id, msg.data, msg.is_extended_id, msg.is_remote_frame)
+        ns = self._ns_of_bits.get(bits)
         if ns is None:
-            if len(self._ns_cache) > 4096:
-                self._ns_cache.clear()
-            ns = self._ns_cache[key] = frame_bits(*key) * 1_000_000_000 // self.bitrate
+            ns = self._ns_of_bits[bits] = bits * 1_000_000_000 // self.bitrate
         return ns
 
     def submit(self, msg: can.Message, sender: InProcessBus | None,
@@ -194,8 +172,8 @@ class VirtualCanChannel(ErrorStates):
         if self._bus_off and ctl in self._bus_off:
             ctl.held.append((msg, duration))  # bus-off: it waits for the recovery
             return
-        heapq.heappush(self._pending, (ready, msg.arbitration_id, next(self._seq), duration,
-                                       msg, sender, ctl))
+        self._pending.push((ready, msg.arbitration_id, next(self._seq), duration, msg, sender,
+                            ctl), self._bus_free_ns)
         self._next = None
         if not (self._delivering or self._flushing):
             self.flush()
@@ -209,12 +187,14 @@ class VirtualCanChannel(ErrorStates):
         if self._flushing:
             return
         self._flushing = True
+        timers, pending = self._timers, self._pending
         try:
-            while self._pending and not self._only_background_waits():
-                t_frame = self._next_frame_end()
-                if self._timers and self._timers[0][0] < t_frame:
-                    t_timer, _, fn = heapq.heappop(self._timers)
-                    self.now_ns = max(self.now_ns, t_timer)
+            while pending and not self._only_background_waits():
+                t_frame = self._arbitrate()[2]
+                if timers and timers[0][0] < t_frame:
+                    t_timer, _, fn = heapq.heappop(timers)
+                    if t_timer > self.now_ns:
+                        self.now_ns = t_timer
                     fn()
                     continue
                 self._deliver_next()
@@ -233,21 +213,16 @@ class VirtualCanChannel(ErrorStates):
             return False
         return all(p[5] is not None and p[5].background for p in self._pending)
 
-    def _arbitrate(self) -> tuple[_Pending, int, int, _Hit | None]:
+    def _arbitrate(self) -> tuple[Pending, int, int, _Hit | None]:
         """The frame that wins the bus next, when it starts and ends, and the error rule that
         hits it (cached until the pending set or the list of fault rules changes)."""
         nxt = self._next
         if nxt is not None and self._nfaults == len(self.faults):
             return nxt
-        pending = self._pending
-        free = self._bus_free_ns
         if self._suspended:
-            winner, start = self._arbitrate_suspended(free)
+            winner, start = self._arbitrate_suspended(self._bus_free_ns)
         else:
-            first = pending[0]  # heap: [0] is the earliest ready
-            start = first[0] if first[0] > free else free
-            winner = first if len(pending) == 1 else \
-                min((p for p in pending if p[0] <= start), key=_by_id)
+            winner, start = self._pending.winner(self._bus_free_ns)
         end = start + winner[3]
         hit = None
         self._nfaults = len(self.faults)
@@ -258,34 +233,6 @@ class VirtualCanChannel(ErrorStates):
         self._next = nxt = (winner, start, end, hit)
         return nxt
 
-    def _arbitrate_suspended(self, free: int) -> tuple[_Pending, int]:
-        """Arbitration while error-passive transmitters sit out their suspend transmission."""
-        susp = self._suspended
-        for c in [c for c in susp if c.suspend_ns <= free]:
-            del susp[c]
-
-        def ready(p: _Pending) -> int:
-            c = p[6]
-            return c.suspend_ns if c in susp and c.suspend_ns > p[0] else p[0]
-
-        start = max(free, min(ready(p) for p in self._pending))
-        return min((p for p in self._pending if ready(p) <= start), key=_by_id), start
-
-    def _hit(self, p: _Pending, start: int, end: int) -> _Hit | None:
-        for rule in self.faults:
-            if rule.action == "error" and rule.hits(p[4], p[6], start, end):
-                bits = round(p[3] * self.bitrate / 1e9)
-                after = rule.after_bits
-                if after is not None:
-                    after = max(1, min(after, bits - 11))
-                return rule, ce.errored_frame_bits(bits, after) * 1_000_000_000 // self.bitrate
-        return None
-
-    def _next_frame_end(self) -> int | None:
-        if not self._pending:
-            return None
-        return self._arbitrate()[2]
-
     def _deliver_next(self) -> None:
         winner, start, end, hit = self._arbitrate()
         self._next = None
@@ -293,17 +240,14 @@ class VirtualCanChannel(ErrorStates):
         if hit is not None:
             self._bus_error(winner, start, end, hit[0], runs)
             return
-        if self._pending[0] is winner:
-            heapq.heappop(self._pending)
-        else:
-            self._pending.remove(winner)
-            heapq.heapify(self._pending)
+        self._pending.take(winner)
         sender = winner[5]
         if sender is not None:
             sender.tx_pending -= 1
         self._busy_ns += end - start
         self._bus_free_ns = end
-        self.now_ns = max(self.now_ns, end)
+        if end > self.now_ns:
+            self.now_ns = end
         changes = self._frame_ok(winner[6], end) if self._dirty else None
         # The receivers get the sent Message itself, stamped (no copy: this is the hot path;
         # a corrupted frame was copied at submit, so no sender's object is altered there).
@@ -344,10 +288,6 @@ class VirtualCanChannel(ErrorStates):
         self._busy_ns = 0
         self.offered_bits = 0
         self._load_since_ns = self.now_ns
-
-
-def _by_id(p: _Pending) -> tuple[int, int]:
-    return p[1], p[2]
 
 
 def _copy(msg: can.Message, data: bytes, **kw: Any) -> can.Message:
@@ -402,7 +342,7 @@ class InProcessBus(can.BusABC):
         self._listeners.append(fn)
 
     def _deliver(self, msg: can.Message) -> None:
-        if self._matches_filters(msg):
+        if self._filters is None or self._matches_filters(msg):  # None: no filters set
             self._hand(msg)
 
     def _deliver_error(self, msg: can.Message) -> None:

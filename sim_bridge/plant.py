@@ -86,8 +86,10 @@ class MujocoJointPort:
         self._qadr = int(plant.model.jnt_qposadr[plant.joint_ids[index]])
         self._dof = int(plant.model.jnt_dofadr[plant.joint_ids[index]])
         self._act = plant.actuator_ids[index]
-        # MjData's arrays are views on fixed buffers: keep them (the port is read every tick)
-        self._qpos, self._qvel, self._ctrl = plant.data.qpos, plant.data.qvel, plant.data.ctrl
+        # MjData's arrays are views on fixed buffers: keep them, as memoryviews (the port is
+        # read and written every tick, and a memoryview's item is a Python float at half the
+        # cost of numpy's scalar access; the same doubles, bit for bit)
+        self._qpos, self._qvel, self._ctrl = plant.qpos_view, plant.qvel_view, plant.ctrl_view
         self.set_resolution(plant.specs[index].counts_per_unit)
 
     def set_resolution(self, counts_per_unit: float) -> None:
@@ -95,14 +97,14 @@ class MujocoJointPort:
         self._quantum = 1.0 / counts_per_unit
 
     def position(self) -> float:
-        q = self._qpos.item(self._qadr)
+        q = self._qpos[self._qadr]
         return math.floor(q / self._quantum + 0.5) * self._quantum
 
     def velocity(self) -> float:
-        return self._qvel.item(self._dof)
+        return self._qvel[self._dof]
 
     def set_torque(self, torque: float) -> None:
-        self._ctrl[self._act] = torque
+        self._ctrl[self._act] = float(torque)
 
     def set_brake(self, engaged: bool) -> None:
         self._plant.set_brake(self._i, engaged)
@@ -135,6 +137,11 @@ class MujocoPlant:
         self._holding = np.array([s.brake_holding for s in self.specs])
         self.brakes = np.ones(len(self.specs), dtype=bool)
         self.model.dof_frictionloss[self._dofs] = np.maximum(self._free_friction, self._holding)
+        # flat float64 views on MjData's buffers, made once (they live as long as self.data)
+        self.qpos_view = memoryview(self.data.qpos).cast("B").cast("d")
+        self.qvel_view = memoryview(self.data.qvel).cast("B").cast("d")
+        self.ctrl_view = memoryview(self.data.ctrl).cast("B").cast("d")
+        self._nsteps: dict[float, int] = {}  # dt -> model timesteps
         self.ports = [MujocoJointPort(self, i) for i in range(len(self.specs))]
         for jid, spec in zip(self.joint_ids, self.specs, strict=True):
             self.data.qpos[self.model.jnt_qposadr[jid]] = spec.initial_position
@@ -162,7 +169,9 @@ class MujocoPlant:
 
     def step(self, dt: float) -> None:
         """Advance the physics by ``dt`` (a whole number of model timesteps)."""
-        n = max(1, round(dt / self.timestep))
+        n = self._nsteps.get(dt)
+        if n is None:
+            n = self._nsteps[dt] = max(1, round(dt / self.timestep))
         if n == 1:
             mujoco.mj_step(self.model, self.data)
         else:

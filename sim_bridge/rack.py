@@ -179,17 +179,20 @@ class Rack:
         for node in self.nodes:
             node.now_us = self.time_us
             node.power_on()
-        self._tick()  # self-test done: every drive leaves Not ready to switch on by itself
+        self._run_ticks(1)  # self-test done: every drive leaves Not ready to switch on by itself
 
     started_us = 0
     dropped_ticks = 0
     max_lag_us = 100_000  # further behind than this: skip ahead instead of racing
 
     def _routing(self) -> dict[int, list[ServoNode]]:
+        """COB-ID -> the nodes that take it, rebuilt when a node's PDO configuration changed."""
+        key = 0
         for n in self.nodes:
-            if n.pdo._dirty:
-                n.pdo.compile()
-        key = sum(n.pdo.version for n in self.nodes)  # versions only grow: the sum tells
+            pdo = n.pdo
+            if pdo._dirty:
+                pdo.compile()
+            key += pdo.version  # versions only grow: the sum tells
         if key != self._route_key:
             routes: dict[int, list[ServoNode]] = {}
             for n in self.nodes:
@@ -209,7 +212,8 @@ class Rack:
         self.frames_in += 1
         can_id = msg.arbitration_id
         data = bytes(msg.data)
-        if can_id == self.nodes[0].sync_cob_id and not msg.is_remote_frame and len(data) <= 1:
+        remote = msg.is_remote_frame
+        if can_id == self.nodes[0].sync_cob_id and not remote and len(data) <= 1:
             self._sync(data)
             return
         # Before the first SYNC (or once it is lost) time still has to move for every frame;
@@ -217,14 +221,15 @@ class Rack:
         # this one may be the very SYNCs that prove the master alive.
         if self.last_sync_us is None or self.free_running:
             self.poll()
-        if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in (
-                n.sync_cob_id for n in self.nodes):
+        if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in [
+                n.sync_cob_id for n in self.nodes]:  # (a list: cheaper than a generator)
             for n in self._hearing():
-                n.on_frame(can_id, data, msg.is_remote_frame)
+                n.on_frame(can_id, data, remote)
         else:
+            deaf = self._deaf
             for n in self._routing().get(can_id, ()):
-                if not self._deaf or n.id not in self._deaf:
-                    n.on_frame(can_id, data, msg.is_remote_frame)
+                if not deaf or n.id not in deaf:
+                    n.on_frame(can_id, data, remote)
         self._report_states()
 
     # ---- time -------------------------------------------------------------------------------
@@ -238,11 +243,17 @@ class Rack:
         p = self.nodes[0].sync_period_us
         return min(p if p else self.config.sync_period_us, self.MAX_LOCKSTEP_US)
 
-    def _tick(self) -> None:
-        self.time_us += self.servo_us
-        for n in self.nodes:
-            n.tick()
-        self.plant.step(self.servo_us * 1e-6)
+    def _run_ticks(self, count: int, until_us: int | None = None) -> None:
+        """``count`` servo periods (or as many as end by ``until_us``, asked before each): every
+        node's tick, then the plant's step. The rack's hot loop: its lookups are made once."""
+        nodes, step, servo_us = self.nodes, self.plant.step, self.servo_us
+        dt = servo_us * 1e-6
+        while count if until_us is None else self.time_us + servo_us <= until_us:
+            count -= 1
+            self.time_us += servo_us
+            for n in nodes:
+                n.tick()
+            step(dt)
 
     def _skip_ahead(self, now_us: int, keep_us: int) -> None:
         """More than ``max_lag_us`` behind the clock (a stalled process): drop ticks until
@@ -258,8 +269,7 @@ class Rack:
 
     def _catch_up(self, now_us: int) -> None:
         self._skip_ahead(now_us, self.max_lag_us)
-        while self.time_us + self.servo_us <= now_us:
-            self._tick()
+        self._run_ticks(0, until_us=now_us)
 
     # ---- real time: frames before physics ----------------------------------------------------
     defer_ticks = False
@@ -275,8 +285,7 @@ class Rack:
     def run_owed_ticks(self, limit: int) -> int:
         """Run up to ``limit`` owed servo ticks; how many are still owed."""
         n = min(limit, self.owed_ticks)
-        for _ in range(n):
-            self._tick()
+        self._run_ticks(n)
         self.owed_ticks -= n
         if n:
             self._report_states()
@@ -377,8 +386,7 @@ class Rack:
         if self.defer_ticks:
             self.owed_ticks += ticks
         else:
-            for _ in range(ticks):
-                self._tick()
+            self._run_ticks(ticks)
         self._report_states()
         if self._channel is not None and not self._free_run_armed:
             self._arm_free_run()
@@ -400,6 +408,5 @@ class Rack:
         """Leave safely: every drive disables voltage (holding while its brake closes)."""
         for n in self.nodes:
             n.drive.local_command(Command.DISABLE_VOLTAGE)
-        for _ in range(max(n.drive.brake.engage_delay_us for n in self.nodes)
-                       // self.servo_us + 5):
-            self._tick()
+        self._run_ticks(max(n.drive.brake.engage_delay_us for n in self.nodes)
+                        // self.servo_us + 5)

@@ -40,7 +40,6 @@ reader takes an error frame without CAN_ERR_BUSERROR for a 29-bit data frame.
 
 from __future__ import annotations
 
-import heapq
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -49,11 +48,10 @@ from typing import TYPE_CHECKING, Any
 import can
 
 from sim_bridge import can_errors as ce
+from sim_bridge.wire_queue import Pending as _Pending
 
 if TYPE_CHECKING:
     from sim_bridge.inproc_bus import InProcessBus
-
-_Pending = tuple  # see inproc_bus: (ready_ns, id, seq, duration_ns, msg, sender bus, controller)
 
 
 @dataclass
@@ -129,6 +127,33 @@ class CanController(ce.FaultConfinement):
 class ErrorStates:
     """The error-state half of :class:`sim_bridge.inproc_bus.VirtualCanChannel` (a mixin: it
     works on the channel's own wire state)."""
+
+    def _arbitrate_suspended(self, free: int) -> tuple[_Pending, int]:
+        """Arbitration while error-passive transmitters sit out their suspend transmission
+        (rare: every pending frame is looked at)."""
+        susp = self._suspended
+        for c in [c for c in susp if c.suspend_ns <= free]:
+            del susp[c]
+
+        def ready(p: _Pending) -> int:
+            c = p[6]
+            return c.suspend_ns if c in susp and c.suspend_ns > p[0] else p[0]
+
+        start = max(free, min(ready(p) for p in self._pending))
+        return min((p for p in self._pending if ready(p) <= start),
+                   key=lambda p: (p[1], p[2])), start
+
+    def _hit(self, p: _Pending, start: int, end: int) -> tuple[FaultRule, int] | None:
+        """The "error" rule that hits this transmission, and how long the errored frame
+        holds the wire (ns)."""
+        for rule in self.faults:
+            if rule.action == "error" and rule.hits(p[4], p[6], start, end):
+                bits = round(p[3] * self.bitrate / 1e9)
+                after = rule.after_bits
+                if after is not None:
+                    after = max(1, min(after, bits - 11))
+                return rule, ce.errored_frame_bits(bits, after) * 1_000_000_000 // self.bitrate
+        return None
 
     def _recessive_before(self, start: int) -> list[tuple[CanController, int]]:
         """Runs of 11 recessive bits each bus-off controller sees up to the end of the
@@ -211,11 +236,8 @@ class ErrorStates:
         self._suspended.pop(ctl, None)
         ctl.epoch += 1
         ctl.recessive_runs(1)  # the error delimiter and intermission of this error frame
-        keep = [p for p in self._pending if p[6] is not ctl]
-        aborted = len(self._pending) - len(keep)
+        aborted = self._pending.remove_if(lambda p: p[6] is ctl)
         if aborted:
-            self._pending[:] = keep
-            heapq.heapify(self._pending)
             ctl.bus.tx_pending -= aborted
             self.frames_aborted += aborted
         self._next = None
@@ -246,8 +268,8 @@ class ErrorStates:
         del self._bus_off[ctl]
         self._dirty.pop(ctl, None)
         for msg, duration in ctl.held:
-            heapq.heappush(self._pending, (t, msg.arbitration_id, next(self._seq), duration,
-                                           msg, ctl.bus, ctl))
+            self._pending.push((t, msg.arbitration_id, next(self._seq), duration, msg, ctl.bus,
+                                ctl), self._bus_free_ns)
         ctl.held.clear()
         self._next = None
         self._update_deaf(ctl.bus)
