@@ -49,13 +49,15 @@ def candump_line(msg: can.Message, channel: str = "vcan0") -> str:
     can_id, extended = msg.arbitration_id, msg.is_extended_id
     if msg.is_error_frame:
         can_id, extended = CAN_ERR_FLAG | (can_id & 0x1FFFFFFF), True
-    return candump_text(round(msg.timestamp * 1e6), can_id, bytes(msg.data), channel,
+    return candump_text(round(msg.timestamp * 1e6), can_id, msg.data, channel,
                         extended, msg.is_remote_frame, msg.dlc)
 
 
-def candump_text(t_us: int, can_id: int, data: bytes, channel: str = "vcan0",
+def candump_text(t_us: int, can_id: int, data: bytes | bytearray, channel: str = "vcan0",
                  extended: bool = False, remote: bool = False, dlc: int = 0) -> str:
-    """``(SSSSSSSSSS.UUUUUU) chan ID#DATA``, exactly as can-utils' ``candump -L`` writes it."""
+    """``(SSSSSSSSSS.UUUUUU) chan ID#DATA``, exactly as can-utils' ``candump -L`` writes it.
+    (Called for every frame of every run's log: one format, one divmod.)"""
     ident = f"{can_id:08X}" if extended else f"{can_id:03X}"
     body = f"R{dlc if dlc else ''}" if remote else data.hex().upper()
-    return f"({t_us // 1_000_000:010d}.{t_us % 1_000_000:06d}) {channel} {ident}#{body}"
+    s, us = divmod(t_us, 1_000_000)
+    return f"({s:010d}.{us:06d}) {channel} {ident}#{body}"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import canopen
 from canopen.objectdictionary import ODArray, ODRecord, ODVariable
@@ -144,11 +145,15 @@ class Pdo:
         return [(e.index << 16) | (e.sub << 8) | PDO_TYPES[caps.types[(e.index, e.sub)]][1]
                 for e in self.entries]
 
+    @cached_property
+    def indices(self) -> tuple[int, ...]:
+        """The mapped objects' indices, in the PDO's order."""
+        return tuple(e.index for e in self.entries)
+
     def decode(self, data: bytes) -> dict[int, int | float] | None:
         if len(data) < self.codec.size:
             return None
-        return dict(zip((e.index for e in self.entries), self.codec.unpack_from(data),
-                        strict=True))
+        return dict(zip(self.indices, self.codec.unpack_from(data), strict=True))
 
 
 @dataclass(frozen=True)

@@ -44,35 +44,45 @@ class ArmModel:
         missing = [n for n, i in zip(self.names, ids, strict=True) if i < 0]
         if missing:
             raise ValueError(f"{mjcf}: no joint named {', '.join(missing)}")
-        self._qadr = [int(self.model.jnt_qposadr[i]) for i in ids]
-        self._dof = [int(self.model.jnt_dofadr[i]) for i in ids]
+        self._qadr = np.array([int(self.model.jnt_qposadr[i]) for i in ids], dtype=np.intp)
+        self._dof = np.array([int(self.model.jnt_dofadr[i]) for i in ids], dtype=np.intp)
         self._M = np.zeros((self.model.nv, self.model.nv))
+        # MjData's arrays as numpy views, taken once: the inverse dynamics runs every SYNC
+        d = self.data
+        self._qpos, self._qvel, self._qacc = d.qpos, d.qvel, d.qacc
+        self._qfrc_inverse, self._qpos0 = d.qfrc_inverse, self.model.qpos0.copy()
 
     def loading(self, q: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """(effective inertia per joint, gravity load per joint) at rest at ``q``."""
         d = self.data
-        d.qpos[:] = self.model.qpos0
-        for adr, v in zip(self._qadr, q, strict=True):
-            d.qpos[adr] = v
+        self._set_q(q)
         d.qvel[:] = 0.0
         mujoco.mj_forward(self.model, d)
         mujoco.mj_fullM(self.model, d, self._M)
-        inertia = np.array([self._M[i, i] for i in self._dof])
-        gravity = np.array([d.qfrc_bias[i] for i in self._dof])
+        inertia = self._M[self._dof, self._dof].copy()
+        gravity = d.qfrc_bias[self._dof].copy()
         return inertia, gravity
+
+    def _set_q(self, q: Sequence[float]) -> None:
+        """qpos: the model's reference pose, the named joints at ``q``."""
+        if len(q) != len(self._qadr):
+            raise ValueError(f"{len(q)} joint positions for {len(self._qadr)} joints")
+        self._qpos[:] = self._qpos0
+        self._qpos[self._qadr] = q
 
     def inverse(self, q: Sequence[float], qd: Sequence[float],
                 qdd: Sequence[float]) -> np.ndarray:
         """Joint torques for the motion (q, qd, qdd): inverse dynamics of the whole arm
         (inertia with its coupling, Coriolis and centrifugal terms, gravity, damping)."""
-        d = self.data
-        d.qpos[:] = self.model.qpos0
-        d.qvel[:] = 0.0
-        d.qacc[:] = 0.0
-        for adr, dof, a, b, c in zip(self._qadr, self._dof, q, qd, qdd, strict=True):
-            d.qpos[adr], d.qvel[dof], d.qacc[dof] = a, b, c
-        mujoco.mj_inverse(self.model, d)
-        return np.array([d.qfrc_inverse[i] for i in self._dof])
+        if not len(q) == len(qd) == len(qdd):
+            raise ValueError("q, qd and qdd differ in length")
+        self._set_q(q)
+        self._qvel[:] = 0.0
+        self._qacc[:] = 0.0
+        self._qvel[self._dof] = qd
+        self._qacc[self._dof] = qdd
+        mujoco.mj_inverse(self.model, self.data)
+        return self._qfrc_inverse[self._dof]
 
     def inertia_tables(self, start: Sequence[float],
                        location: Sequence[Sequence[LocationSegment]]

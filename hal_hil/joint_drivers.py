@@ -31,7 +31,7 @@ from hal_hil.tables import (
     encode_inertia,
     encode_location,
 )
-from hal_hil.trajectory import LocationSegment, plan_at, segment_at
+from hal_hil.trajectory import LocationSegment, Plan
 
 STARTED, RUNNING, TERMINATED, ERROR, STOPPED = 0x01, 0x02, 0x04, 0x08, 0x10
 STATUS_NAMES = {STARTED: "STARTED", RUNNING: "RUNNING", TERMINATED: "TERMINATED",
@@ -54,6 +54,7 @@ class JointDriver(Protocol):
     mode: int
     status: int
     loc: list[LocationSegment]
+    plan: Plan  # the same table, ready to be evaluated
 
     def prepare(self, loc: list[LocationSegment],
                 ine: list[InertiaSegment] | None) -> None: ...
@@ -91,7 +92,17 @@ class _JointMove:
         self.master, self.link = master, link
         self.status = 0
         self.k0: int | None = None
-        self.loc: list[LocationSegment] = []
+        self.loc = []
+
+    @property
+    def loc(self) -> list[LocationSegment]:
+        """The joint's location table of the move it is prepared for."""
+        return self._loc
+
+    @loc.setter
+    def loc(self, table: list[LocationSegment]) -> None:
+        self._loc = table
+        self.plan = Plan(table)
 
     def begin(self, k0: int) -> None:
         self.k0, self.status = k0, STARTED | RUNNING
@@ -139,7 +150,7 @@ class CspDriver(_JointMove):
     def prepare(self, loc: list[LocationSegment], ine: list[InertiaSegment] | None) -> None:
         self.loc = loc
         self.end_time = sum(s.duration_ms for s in loc) * 1e-3
-        self.goal = self.link.expected_rest(plan_at(loc, self.end_time)[0])
+        self.goal = self.link.expected_rest(self.plan.at(self.end_time)[1])
         self.status, self.k0 = 0, None
 
     def hold(self, gravity: float) -> None:
@@ -160,9 +171,9 @@ class CspDriver(_JointMove):
         t = self.time_at(k)
         if t is None:
             return
-        self.link.estimator.jcb.traj = segment_at(self.loc, t)[0]
-        p, v, _ = plan_at(self.loc, t)
-        ff = {"torque": torque or 0.0, "velocity": v, "off": 0.0}[self.feed_forward]
+        self.link.estimator.jcb.traj, p, v, _ = self.plan.at(t)
+        kind = self.feed_forward
+        ff = (torque or 0.0) if kind == "torque" else v if kind == "velocity" else 0.0
         self.master.target(self.link.cfg.node_id, self.deflect(p), ff)
 
     def update(self, k: int) -> None:

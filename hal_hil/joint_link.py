@@ -85,6 +85,7 @@ class JointLink:
         self._rpdo1 = rpdo1.codec
         self._rpdo1_has_mode = len(rpdo1.entries) > 1
         self._rpdo2 = self.layout.rpdos["rpdo2"].codec
+        self.rpdo2_cob_id = self.layout.rpdos["rpdo2"].cob_id
         self._ff = self.layout.feed_forward
         self.drive_tracks = self.caps.warning_tracks and self.cfg.drive.warning_tracks != "host"
         prof = self.cfg.drive
@@ -135,13 +136,15 @@ class JointLink:
         return self.values.get(index, default)
 
     def received(self, pdo: Pdo, values: dict[int, int | float]) -> None:
-        if STATUSWORD in values or POSITION_ACTUAL in values:
+        """A TPDO's decoded values (every drive, every SYNC: kept lean)."""
+        counts = values.get(POSITION_ACTUAL)
+        if counts is not None or STATUSWORD in values:
             self.previous_position = self.position if self.tpdo_count else None
             self.tpdo_count += 1
         self.values.update(values)
-        if POSITION_ACTUAL in values:
-            jcb = self.estimator.update(self.position)
-            jcb.drive = cia402.mode_name(self.mode_display)
+        if counts is not None:
+            jcb = self.estimator.update(int(counts) / self.cfg.counts_per_unit)  # position
+            jcb.drive = cia402.mode_name(int(self.values.get(MODE_DISPLAY, 0)))
         if SEGMENT_INDEX in values:
             self.estimator.jcb.traj = self.segment
 

@@ -45,6 +45,7 @@ from hal_hil.joint_link import JointLink
 from hal_hil.rogue import DuplicateWatch, ForeignWatch
 
 logger = logging.getLogger(__name__)
+canopen_logger = logging.getLogger(canopen.network.__name__)
 
 PDO_INVALID = 0x80000000
 NMT_START, NMT_RESET_NODE = 0x01, 0x81
@@ -90,6 +91,8 @@ class Master:
         self.net = canopen.Network(self.bus)
         listener = canopen.network.MessageListener(self.net)
 
+        subscribers, on_tpdo = self.net.subscribers, self._on_tpdo
+
         def received(msg: can.Message) -> None:
             for tap in self.taps:
                 tap(msg)
@@ -99,6 +102,17 @@ class Master:
                     logger.warning("a frame on the master's own COB-ID 0x%03X that this host "
                                    "did not send: %03X#%s (foreign; counted in "
                                    "Master.foreign)", cid, cid, bytes(msg.data).hex().upper())
+                # A TPDO that only the master listens to (every drive's, every SYNC) goes
+                # straight to it: what canopen's listener would do, without its layers
+                subs = subscribers.get(cid) if cid in self._tpdo else None
+                if subs is not None and len(subs) == 1 and subs[0] == on_tpdo and \
+                        not msg.is_remote_frame:
+                    try:
+                        on_tpdo(cid, msg.data, msg.timestamp)
+                    except Exception as exc:  # as canopen's MessageListener: logged
+                        canopen_logger.error(str(exc))
+                    self.net.scanner.on_message_received(cid)
+                    return
                 listener.on_message_received(msg)
 
         self._unlisten = clock.listen(bus, received)
@@ -138,6 +152,7 @@ class Master:
         self._cancels: list[Callable[[], None]] = []
         self._kernel_sync = False
         self._booted: set[int] = set()
+        self.any_reboot = False  # a drive has booted again mid-run, at some time
         self.running = False
         self.stopping = False  # stop_drives has begun: the devices' callbacks are off
         self.closed = False
@@ -186,7 +201,7 @@ class Master:
             news = True
             self._booted.add(link.cfg.node_id)
             if self.running and not link.rebooted:
-                link.rebooted = True
+                link.rebooted = self.any_reboot = True
                 logger.warning("node %d (%s) booted again mid-run", link.cfg.node_id,
                                link.cfg.name)
                 self._mark_lost(link)
@@ -261,7 +276,7 @@ class Master:
         """RPDO2: target position, with the torque (N m or N) or velocity offset the drive
         maps (latched by the drive, applied at SYNC)."""
         link = self.joints[node_id]
-        self.send(link.layout.rpdos["rpdo2"].cob_id, link.encode_target(position, feed_forward))
+        self.send(link.rpdo2_cob_id, link.encode_target(position, feed_forward))
 
     def arm_segments(self, node_id: int) -> None:
         """RPDO3: segment control bit 0, the drive starts its tables at the next SYNC."""

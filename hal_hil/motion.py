@@ -37,7 +37,7 @@ from hal_hil.joint_drivers import (
 )
 from hal_hil.joint_link import JointLink, WindowWatch
 from hal_hil.master import Master
-from hal_hil.trajectory import GoTable, LocationSegment, Via, check_limits, location_tables, plan_at
+from hal_hil.trajectory import GoTable, LocationSegment, Via, check_limits, location_tables
 
 logger = logging.getLogger(__name__)
 
@@ -130,6 +130,7 @@ class MotionRuntime:
         self.names = [j.name for j in master.cfg.joints]
         self.drivers: list[JointDriver] = [
             DRIVERS[jc.mode](master, master.joints[jc.node_id]) for jc in master.cfg.joints]
+        self._index = {d: i for i, d in enumerate(self.drivers)}  # driver -> its joint
         self.devices: list[Device] = []  # started and not yet terminated, disjoint joints
         master.on_sync.append(self._on_sync)
         master.on_emcy = self._on_emcy
@@ -172,9 +173,10 @@ class MotionRuntime:
             for d in dev.drivers:
                 d.update(k)
         torques = self._inverse_dynamics(k)
+        index = self._index
         for dev in devices:
             for d in dev.drivers:
-                d.on_sync(k, None if torques is None else torques[self.drivers.index(d)])
+                d.on_sync(k, None if torques is None else torques[index[d]])
 
     def _inverse_dynamics(self, k: int) -> list[float] | None:
         """Torques for the whole arm's planned motion at the next SYNC (streamed joints of the
@@ -183,6 +185,7 @@ class MotionRuntime:
             return None
         q, qd, qdd = [], [], []
         any_due = False
+        lead = self.ff_lead_s
         for d in self.drivers:
             t = d.time_at(k)
             if t is None:
@@ -191,11 +194,11 @@ class MotionRuntime:
                 qdd.append(0.0)
             else:
                 any_due = True
-                p, v, a = plan_at(d.loc, max(0.0, t - self.ff_lead_s))
+                _, p, v, a = d.plan.at(max(0.0, t - lead))
                 q.append(p)
                 qd.append(v)
                 qdd.append(a)
-        return list(self.model.inverse(q, qd, qdd)) if any_due else None
+        return self.model.inverse(q, qd, qdd).tolist() if any_due else None
 
     def _fail(self, link: JointLink, why: str) -> None:
         dev = next((v for v in self.devices if any(d.link is link for d in v.drivers)), None)
@@ -325,6 +328,8 @@ class MotionRuntime:
 
     def rebooted(self) -> bool:
         """A drive booted again and waits to be re-configured."""
+        if not self.master.any_reboot:  # (asked about every millisecond a program waits)
+            return False
         return any(lk.rebooted and lk.failed is None for lk in self.master.joints.values())
 
     def service_reboots(self, devices: Sequence[Device]) -> list[JointLink]:

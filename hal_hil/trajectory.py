@@ -135,32 +135,73 @@ def location_tables(go: GoTable) -> list[list[LocationSegment]]:
     return tables
 
 
+class Plan:
+    """A joint's table made ready to be evaluated at every SYNC: where each segment starts
+    and ends and its coefficients as floats, worked out once instead of at each call (the host
+    evaluates each streamed joint's plan several times per SYNC: its target, the inverse
+    dynamics' motion, the recorder's sample). The sums are those of :func:`plan_at`, which is
+    this class used once."""
+
+    __slots__ = ("_segments", "table")
+
+    def __init__(self, table: Sequence[LocationSegment]) -> None:
+        self.table = table
+        segments = []
+        start = 0.0
+        for seg in table:
+            T = seg.duration_ms * 1e-3
+            segments.append((start, start + T, T, tuple(float(c) for c in seg.coefficients)))
+            start += T
+        self._segments = segments
+
+    def locate(self, t: float) -> tuple[int, float]:
+        """The segment the table is in at time t (s since its start) and the normalised
+        time in it; past the end: the last segment at s = 1."""
+        for k, (start, end, T, _) in enumerate(self._segments):
+            if t < end:
+                s = (t - start) / T
+                return k, s if s > 0.0 else 0.0  # (max(0.0, s), without the call)
+        return len(self._segments) - 1, 1.0
+
+    def at(self, t: float) -> tuple[int, float, float, float]:
+        """The segment, and the position, velocity and acceleration the table asks for at
+        time t: Horner's rule in plain floats. (``locate`` written in: this runs per joint and
+        SYNC several times.)"""
+        segments = self._segments
+        k = 0
+        for start, end, T, c in segments:  # noqa: B007 - the one found is used below
+            if t < end:
+                s = (t - start) / T
+                if not s > 0.0:
+                    s = 0.0
+                break
+            k += 1
+        else:
+            k = len(segments) - 1
+            start, end, T, c = segments[k]
+            s = 1.0
+        a5, a4, a3, a2, a1, a0 = c
+        if s >= 1.0 and k == len(segments) - 1:
+            return k, a5 + a4 + a3 + a2 + a1 + a0, 0.0, 0.0
+        p = ((((a5 * s + a4) * s + a3) * s + a2) * s + a1) * s + a0
+        v = (((5 * a5 * s + 4 * a4) * s + 3 * a3) * s + 2 * a2) * s + a1
+        a = ((20 * a5 * s + 12 * a4) * s + 6 * a3) * s + 2 * a2
+        return k, p, v / T, a / (T * T)
+
+
 def segment_at(table: Sequence[LocationSegment], t: float) -> tuple[int, float]:
     """The segment a joint's table is in at time t (s since its start) and the normalised
     time in it; past the end: the last segment at s = 1."""
-    start = 0.0
-    for k, seg in enumerate(table):
-        T = seg.duration_ms * 1e-3
-        if t < start + T:
-            return k, max(0.0, (t - start) / T)
-        start += T
-    return len(table) - 1, 1.0
+    return Plan(table).locate(t)
 
 
 def plan_at(table: Sequence[LocationSegment], t: float) -> tuple[float, float, float]:
     """Position, velocity and acceleration a joint's table asks for at time t. Horner's rule
-    in plain floats: the host calls this per joint and SYNC, where numpy's polyval and
-    polyder on six coefficients cost some 15 us a call (tests compare it with them)."""
-    k, s = segment_at(table, t)
-    seg = table[k]
-    a5, a4, a3, a2, a1, a0 = (float(c) for c in seg.coefficients)
-    if s >= 1.0 and k == len(table) - 1:
-        return a5 + a4 + a3 + a2 + a1 + a0, 0.0, 0.0
-    T = seg.duration_ms * 1e-3
-    p = ((((a5 * s + a4) * s + a3) * s + a2) * s + a1) * s + a0
-    v = (((5 * a5 * s + 4 * a4) * s + 3 * a3) * s + 2 * a2) * s + a1
-    a = ((20 * a5 * s + 12 * a4) * s + 6 * a3) * s + 2 * a2
-    return p, v / T, a / (T * T)
+    in plain floats (:class:`Plan`): the host calls this per joint and SYNC, where numpy's
+    polyval and polyder on six coefficients cost some 15 us a call (tests compare it with
+    them)."""
+    _, p, v, a = Plan(table).at(t)
+    return p, v, a
 
 
 def segment_range(seg: LocationSegment) -> tuple[float, float]:

@@ -15,7 +15,6 @@ from collections.abc import Callable
 
 from hal_hil import cia402
 from hal_hil.motion import MotionRuntime
-from hal_hil.trajectory import plan_at
 
 CSP_LAG_PERIODS = 2
 
@@ -50,7 +49,7 @@ class Recorder:
             tau.append(math.nan if t is None else t)
             lag = CSP_LAG_PERIODS if d.mode != cia402.Mode.SEGMENT_TABLES else 0
             s = d.plan_time(k, lag)
-            plan.append(plan_at(d.loc, s)[0] if s is not None and s >= 0 else math.nan)
+            plan.append(d.plan.at(s)[1] if s is not None and s >= 0 else math.nan)
         now = self.master.clock.now() - self.t0
         self.times.append(now)
         self.actual.append(act)

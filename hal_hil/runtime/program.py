@@ -24,6 +24,7 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from hal_hil.clock import HostTimeoutError
 from hal_hil.drives import TORQUE_ACTUAL
@@ -34,7 +35,7 @@ from hal_hil.runtime.expressions import ProgramError, evaluate
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
 from hal_hil.runtime.scheduler import DEPENDENT_WAIT, EVENT_WAIT, Onid, Process, Scheduler
-from hal_hil.trajectory import GoTable, TrajectoryError, Via, plan_at
+from hal_hil.trajectory import GoTable, TrajectoryError, Via
 
 
 @dataclass(eq=False)
@@ -51,7 +52,7 @@ class Running:
     then_at: dict[int, float] = field(default_factory=dict)  # via -> clock time its THEN ran
     started_at: float | None = None  # clock time of the start SYNC
 
-    @property
+    @cached_property
     def host_timed(self) -> bool:
         """A joint in a standard mode (CSP): the host times the THEN points on its own clock;
         else (segment mode) the drives report them."""
@@ -146,7 +147,7 @@ class ProgramRuntime:
         t = d.plan_time(self.master.sync_count)
         if t is None:
             return 0.0
-        return plan_at(d.loc, max(0.0, t))[0] - d.link.position
+        return d.plan.at(max(0.0, t))[1] - d.link.position
 
     # ---- what the interpreter asks for ------------------------------------------------------
     def _group(self, name: str) -> tuple[str, ...]:
