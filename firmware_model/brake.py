@@ -30,7 +30,7 @@ class Brake:
     @property
     def engaged_command(self) -> bool:
         """The electrical command: True while the brake is told to hold (0x60FE bit 0)."""
-        return self.state in (BrakeState.ENGAGED, BrakeState.ENGAGING)
+        return self.state in COMMANDED_CLOSED
 
     @property
     def is_open(self) -> bool:
@@ -52,6 +52,15 @@ class Brake:
             self._remaining_us = self.engage_delay_us
             self._settle()
 
+    def step(self, release: bool, dt_us: int) -> None:
+        """One servo tick: :meth:`command` then :meth:`advance` (a brake at rest in the
+        commanded state returns at once: the common case every tick)."""
+        state = self.state
+        if state is (_RELEASED if release else _ENGAGED):
+            return
+        self.command(release)
+        self.advance(dt_us)
+
     def advance(self, dt_us: int) -> None:
         if self.state in (BrakeState.RELEASING, BrakeState.ENGAGING):
             self._remaining_us -= dt_us
@@ -63,3 +72,7 @@ class Brake:
                 self.state = BrakeState.RELEASED
             elif self.state == BrakeState.ENGAGING:
                 self.state = BrakeState.ENGAGED
+
+
+_RELEASED, _ENGAGED = BrakeState.RELEASED, BrakeState.ENGAGED
+COMMANDED_CLOSED = (BrakeState.ENGAGED, BrakeState.ENGAGING)  # the output says "hold"

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from firmware_model.brake import Brake
+from firmware_model.brake import COMMANDED_CLOSED, Brake, BrakeState
 from firmware_model.cia402 import (
     BRAKE_RELEASED_STATES,
     CW_HALT,
@@ -42,6 +42,8 @@ from firmware_model.port import JointPort
 from firmware_model.profile import Demand, ramp_to_standstill
 from firmware_model.servo import ServoLaw
 from firmware_model.swing_time import WarningTracks
+
+_ENABLED = State.OPERATION_ENABLED
 
 SUPPORTED_MODES = FULL_PROFILE.modes  # the full profile's; a drive takes its profile's
 
@@ -208,16 +210,21 @@ class Drive:
     def step(self) -> None:
         dt_us, prm = self.dt_us, self.params
         self.now_us += dt_us
-        p = self.position = self.port.position()
-        v = self.velocity = self.port.velocity()
+        port = self.port
+        p = self.position = port.position()
+        v = self.velocity = port.velocity()
         if self.mode_requested != self.mode:
             self._switch_mode()
         mode = self.active
         sm = self.sm
+        state = sm.state
+        if state is _ENABLED and sm.pending is None:  # (what the properties give here)
+            release, ramp = not self.parked, None
+        else:
+            release, ramp = sm.brake_release_allowed and not self.parked, sm.stop_ramp
         brake = self.brake
-        brake.command(sm.brake_release_allowed and not self.parked)
-        brake.advance(dt_us)
-        tau_ff, servo_on, stopped = self._demand(mode, p, v)
+        brake.step(release, dt_us)
+        tau_ff, servo_on, stopped = self._demand(mode, p, v, state, ramp)
         d = self.demand
         sp, sv = self._limit(d.position, d.velocity)
         self.set_point = sp
@@ -228,7 +235,11 @@ class Drive:
             tau = servo.torque(sp, sv, p, v, tau_ff, prm.tau_max, self.dt)
             if servo.saturated:
                 self.internal_limit = True
-            self._check_following_error(fe)
+            if fe > prm.following_error_window or -fe > prm.following_error_window:
+                self._following_error_out()
+            else:
+                self.following_error_flag = False
+                self._fe_since_us = None
         else:
             self.following_error = 0.0
             self._fe_since_us = None
@@ -237,28 +248,30 @@ class Drive:
             tau = max(-prm.tau_max, min(prm.tau_max, tau_ff))
             self.servo.reset()
         self.torque = tau
-        self.port.set_torque(tau)
-        engaged = brake.engaged_command
+        port.set_torque(tau)
+        engaged = brake.state in COMMANDED_CLOSED  # (Brake.engaged_command)
         if engaged is not self._brake_out:
             self._brake_out = engaged
-            self.port.set_brake(engaged)
-        mode.after_step(p, v)  # (first: bit 10 in mode -1 is its TERMINATED)
-        if sm.state is State.OPERATION_ENABLED:
+            port.set_brake(engaged)
+        segments = self.segments
+        if segments.follower is not None:
+            segments.after_step(p, v)  # (first: bit 10 in mode -1 is its TERMINATED)
+        state = sm.state  # (a following-error fault may have moved it)
+        if state is _ENABLED:
             self.target_reached = mode.target_reached(p, v)
         else:
             self.target_reached = False
             self.in_window_since_us = None
-        if sm.pending is not None or sm.state is not State.OPERATION_ENABLED:
+        if sm.pending is not None or state is not _ENABLED:
             # (in Operation enabled with nothing pending the state machine has nothing to do)
-            sm.update(stopped, brake.is_closed)
+            sm.update(stopped, brake.state is BrakeState.ENGAGED)
             self._after_transitions()
 
-    def _demand(self, mode: OperationMode, p: float, v: float) -> tuple[float, bool, bool]:
+    def _demand(self, mode: OperationMode, p: float, v: float, state: State,
+                ramp: StopRamp | None) -> tuple[float, bool, bool]:
         """This tick's demand: a stop ramp, a hold while the brake moves, the halt ramp, or
         the mode's. Returns (torque feed-forward, position control on, stop ramp ended)."""
-        sm = self.sm
-        ramp = sm.stop_ramp
-        servo_on = sm.state in BRAKE_RELEASED_STATES and ramp is not StopRamp.NONE
+        servo_on = state in BRAKE_RELEASED_STATES and ramp is not StopRamp.NONE
         if not (servo_on and (ramp is not None or self.halted)):
             self._stop_started_us = None  # no stop in progress: the next one starts afresh
         self.internal_limit = mode.limited
@@ -269,7 +282,7 @@ class Drive:
             return 0.0, False, abs(v) <= self.params.standstill_velocity
         if ramp is not None:
             return 0.0, True, self._follow_stop_ramp(ramp)
-        if self.parked or not self.brake.is_open:
+        if self.parked or self.brake.state is not BrakeState.RELEASED:
             # Brake releasing (hold where we are; set points are not followed yet), or
             # closing/closed after a segment move ended (hold until it has closed).
             if self.hold_position is None:
@@ -375,18 +388,15 @@ class Drive:
             return tr.clamp(s), v * slope
         return s, v
 
-    def _check_following_error(self, fe: float) -> None:
-        prm = self.params
-        if abs(fe) > prm.following_error_window:
-            self.following_error_flag = True
-            if self._fe_since_us is None:
-                self._fe_since_us = self.now_us
-            elif self.now_us - self._fe_since_us >= prm.following_error_timeout_us:
-                self._fe_since_us = None
-                self.raise_fault(EMCY_FOLLOWING_ERROR)
-        else:
-            self.following_error_flag = False
+    def _following_error_out(self) -> None:
+        """The following error is outside 0x6065: bit 13 now, the fault once it has stayed
+        out for 0x6066 (CiA 402)."""
+        self.following_error_flag = True
+        if self._fe_since_us is None:
+            self._fe_since_us = self.now_us
+        elif self.now_us - self._fe_since_us >= self.params.following_error_timeout_us:
             self._fe_since_us = None
+            self.raise_fault(EMCY_FOLLOWING_ERROR)
 
 
 __all__ = ["EMCY_FOLLOWING_ERROR", "SEG_CLEAR", "SEG_START", "SEG_STOP", "Drive",

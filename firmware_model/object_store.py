@@ -362,7 +362,11 @@ class ObjectStore(canopen.LocalNode):
         return getter() if getter is not None else None
 
     def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
-        value = od.decode_raw(bytes(data))
+        self._accept(index, subindex, od, od.decode_raw(bytes(data)))
+
+    def _accept(self, index: int, subindex: int, od: ODVariable, value: Any) -> None:
+        """Every write's checks beyond its length (SDO, PDO, commissioning): the EDS limits,
+        then the drive's handler, which may refuse it. Raises the SDO abort."""
         if isinstance(value, int) and not isinstance(value, bool):
             if od.min is not None and value < od.min:
                 raise SdoAbortedError(ABORT_VALUE_TOO_LOW)
@@ -371,6 +375,20 @@ class ObjectStore(canopen.LocalNode):
         handler = self._handlers.get(index)
         if handler is not None:
             handler(subindex, value)
+
+    def pdo_writer(self, index: int, subindex: int) -> Callable[[Any, bytes], None]:
+        """A writer for one mapped RPDO entry, made when the PDO is compiled: it takes the
+        value (the PDO's precompiled struct unpacked it) and its bytes, and writes them as
+        :meth:`set_data` would (the same :meth:`_accept`, then the store), without looking the
+        object up again on every frame."""
+        od = self._find_object(index, subindex)
+        accept, store = self._accept, self.data_store
+
+        def write(value: Any, raw: bytes) -> None:
+            accept(index, subindex, od, value)
+            store.setdefault(index, {})[subindex] = raw
+
+        return write
 
     # ---- resets ---------------------------------------------------------------------------------
     def reset(self, communication_only: bool) -> None:

@@ -11,7 +11,8 @@
   while it is invalid (COB-ID bit 31), entries only while sub-index 0 is 0, and sub-index 0 is
   checked against the entries (mappable, direction, at most 64 bits) when it is set.
 
-Each PDO is compiled once into a ``struct`` format and a list of getters or object addresses;
+Each PDO is compiled once into a ``struct`` format for its whole payload and a list of getters
+(TPDO) or entry writers (RPDO: the object store's checks and handler, the object looked up once);
 recompiled only when its parameters are written. That keeps the SYNC path free of per-entry
 dictionary look-ups.
 """
@@ -55,6 +56,10 @@ def is_restricted(can_id: int) -> bool:
     return any(can_id in r for r in RESTRICTED_IDS)
 
 
+def _refuse(value: Any, raw: bytes) -> None:
+    raise SdoAbortedError(ABORT_NOT_IN_OD)
+
+
 DUMMY_SIZES = {0x0002: 8, 0x0003: 16, 0x0004: 32, 0x0005: 8, 0x0006: 16, 0x0007: 32}
 
 
@@ -68,8 +73,10 @@ class CompiledPdo:
     event_timer_us: int = 0
     entries: list[tuple[int, int, int]] = field(default_factory=list)  # index, sub, bits
     size: int = 0  # bytes: the mapped lengths added up
-    fmt: struct.Struct = field(default_factory=lambda: struct.Struct("<"))  # TPDO packing
-    getters: list[Callable[[], Any]] = field(default_factory=list)
+    fmt: struct.Struct = field(default_factory=lambda: struct.Struct("<"))  # the payload's
+    getters: list[Callable[[], Any]] = field(default_factory=list)  # TPDO: per entry
+    # RPDO: per entry (dummies left out) its writer and its bytes in the payload
+    writers: list[tuple[Callable[[Any, bytes], None], int, int]] = field(default_factory=list)
     # TPDO run-time state
     sync_count: int = 0
     last_data: bytes | None = None
@@ -204,10 +211,21 @@ class PdoEngine:
             entry = v(mapping, i)
             index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
             p.entries.append((index, sub, bits))
-            p.size += bits // 8
-            if is_tx:  # (an RPDO is applied entry by entry: only a TPDO is packed whole)
+            n = bits // 8
+            if not is_tx and index in DUMMY_SIZES and sub == 0:
+                codes.append(f"{n}x")  # a dummy entry: its bytes are skipped
+            elif is_tx:
                 codes.append(STRUCT_CODES[self.store.find(index, sub).data_type])
                 p.getters.append(self.store.getter(index, sub))
+            else:
+                try:
+                    codes.append(STRUCT_CODES[self.store.find(index, sub).data_type])
+                    write = self.store.pdo_writer(index, sub)
+                except (SdoAbortedError, KeyError):  # (an EDS's default mapping names an
+                    codes.append(f"{n}s")  #          object it lacks: refused per frame)
+                    write = _refuse
+                p.writers.append((write, p.size, p.size + n))
+            p.size += n
         p.fmt = struct.Struct("<" + "".join(codes))
         return p
 
@@ -233,15 +251,13 @@ class PdoEngine:
                 self._apply(pdo, data)
 
     def _apply(self, pdo: CompiledPdo, data: bytes) -> None:
-        offset = 0
-        for index, sub, bits in pdo.entries:
-            n = bits // 8
-            if not (index in DUMMY_SIZES and sub == 0):
-                try:
-                    self.store.set_data(index, sub, data[offset:offset + n])
-                except SdoAbortedError:
-                    self.emcy(EMCY_PARAMETER)  # refused: the old value stays
-            offset += n
+        """Each mapped entry in order, as an SDO write of it would be (one struct unpacks the
+        payload); a refused entry keeps its old value and raises EMCY 0x6320."""
+        for (write, start, end), value in zip(pdo.writers, pdo.fmt.unpack(data), strict=True):
+            try:
+                write(value, data[start:end])
+            except SdoAbortedError:
+                self.emcy(EMCY_PARAMETER)  # refused: the old value stays
 
     # ---- transmit -------------------------------------------------------------------------
     def _pack(self, pdo: CompiledPdo) -> bytes:

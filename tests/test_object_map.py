@@ -35,7 +35,7 @@ def test_the_node_binds_what_the_table_says_and_nothing_else():
 def test_the_eds_has_every_object_of_its_variant_with_the_tables_types(profile):
     variant = object_map.FULL if profile is FULL_PROFILE else object_map.PLAIN
     od = canopen.import_od(str(profile.eds), 1)
-    present = sorted(i for i in od.keys() if i >= 0x1000)  # (below: the dummy data types)
+    present = sorted(i for i in od if i >= 0x1000)  # (below: the dummy data types)
     assert present == [o.index for o in object_map.objects(variant)]
     for obj in object_map.objects(variant):
         for sub, entry in obj.entries():

@@ -9,8 +9,8 @@ following-error check and the position window.
 
 Every drive has one object of each mode its profile supports, kept for its life (a segment
 table stays loaded while the drive is in another mode). The drive calls the active mode once
-per servo tick (:meth:`OperationMode.demand`, :meth:`OperationMode.after_step`,
-:meth:`OperationMode.target_reached`) and on events. To add a mode: subclass
+per servo tick (:meth:`OperationMode.demand`, :meth:`OperationMode.target_reached`) and on
+events. To add a mode: subclass
 :class:`OperationMode`, give it a ``code``, add it to :data:`MODE_CLASSES` and to a profile's
 ``modes`` (``drive_profile.py``), and the objects it reads to the object map.
 """
@@ -59,9 +59,6 @@ class OperationMode:
 
     def halted_step(self, stopped: bool) -> None:
         """A tick with halt set (the drive follows its halt ramp); ``stopped``: it has ended."""
-
-    def after_step(self, p: float, v: float) -> None:
-        """End of a tick, before bit 10 is evaluated."""
 
     def transition(self, number: int) -> None:
         """The state machine took transition ``number`` (called for every mode object)."""

@@ -188,6 +188,8 @@ class SegmentTable(OperationMode):
                 self._park()
 
     def after_step(self, p: float, v: float) -> None:
+        """End of a tick with a move (the drive calls it in any mode), before bit 10: the
+        table's end, then settling to TERMINATED (or ERROR once 0x2611 runs out)."""
         f = self.follower
         if f is None or not f.finished or self.stopping:
             return
