@@ -57,6 +57,9 @@ class NmtSlaveState:
         self.state = NmtState.PRE_OPERATIONAL
 
 
+NEVER = 1 << 62  # a time no run reaches (us)
+
+
 class HeartbeatConsumer:
     """Watches other nodes' heartbeats per 0x1016 (node id in bits 16-23, time ms in 0-15).
 
@@ -68,6 +71,7 @@ class HeartbeatConsumer:
         self.times_us: dict[int, int] = {}
         self.last_seen_us: dict[int, int] = {}
         self.lost: set[int] = set()
+        self.next_due_us = NEVER  # the earliest time :meth:`expired` can report a producer
 
     def configure(self, entries: list[int]) -> None:
         self.times_us = {}
@@ -76,22 +80,33 @@ class HeartbeatConsumer:
             if node and ms:
                 self.times_us[node] = ms * 1000
         self.last_seen_us = {n: t for n, t in self.last_seen_us.items() if n in self.times_us}
+        self._plan()
 
     def heard(self, node: int, now_us: int) -> bool:
         """A heartbeat from ``node``; True when it had been reported lost."""
         if node not in self.times_us:
             return False
         self.last_seen_us[node] = now_us
+        self._plan()
         if node in self.lost:
             self.lost.discard(node)
+            self._plan()
             return True
         return False
 
     def expired(self, now_us: int) -> list[int]:
-        """Producers whose heartbeat has just timed out."""
+        """Producers whose heartbeat has just timed out (nothing before :attr:`next_due_us`,
+        so a caller may skip the call until then)."""
         out = []
         for node, seen in self.last_seen_us.items():
             if node not in self.lost and now_us - seen > self.times_us[node]:
                 self.lost.add(node)
                 out.append(node)
+        if out:
+            self._plan()
         return out
+
+    def _plan(self) -> None:
+        self.next_due_us = min((seen + self.times_us[node] + 1
+                                for node, seen in self.last_seen_us.items()
+                                if node not in self.lost), default=NEVER)

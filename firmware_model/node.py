@@ -29,6 +29,7 @@ from firmware_model.drive_profile import DEFAULT_EDS, FULL_PROFILE, DriveProfile
 from firmware_model.emcy import EmcyProducer
 from firmware_model.nmt import (
     EMCY_STATES,
+    NEVER,
     NMT_RESET_NODE,
     SDO_STATES,
     SYNC_STATES,
@@ -81,6 +82,7 @@ class ServoNode:
         self.sync_period_us = 0  # 0x1006: expected SYNC period, 0 = no SYNC monitoring
         self._last_sync_us: int | None = None
         self._sync_lost_reported = False
+        self._sync_due_us = NEVER  # the first tick at which the SYNC monitor runs out
         self.powered = False
         self.drive = self._new_drive()
         self.params_dirty = True
@@ -201,6 +203,8 @@ class ServoNode:
         self.sync_params()
         self._last_sync_us = self.now_us
         self._sync_lost_reported = False
+        if self.sync_period_us:  # lost once a tick is more than 2 x 0x1006 past this SYNC
+            self._sync_due_us = self.now_us + 2 * self.sync_period_us + 1
         if self.nmt.state == NmtState.OPERATIONAL:
             self.pdo.apply_latched()
         self.drive.on_sync()
@@ -212,25 +216,23 @@ class ServoNode:
 
     # ---- time -----------------------------------------------------------------------------------
     def tick(self) -> None:
-        """One servo period: timers, then the drive's servo step."""
+        """One servo period: timers (each checked only once it can be due), then the drive's
+        servo step."""
         if not self.powered:
             return
-        self.now_us += self.servo_period_us
-        now = self.now_us
+        now = self.now_us = self.now_us + self.servo_period_us
         if self.params_dirty:
             self.sync_params()
-        if self.hb_period_us and now >= self._next_hb_us:
+        if now >= self._next_hb_us and self.hb_period_us:
             self.transmit(0x700 + self.id, bytes((int(self.nmt.state),)))
             self._next_hb_us = now + self.hb_period_us
-        if self.hb_consumer.times_us:
+        if now >= self.hb_consumer.next_due_us:
             for _node in self.hb_consumer.expired(now):
                 self._heartbeat_lost()
         sdo = self.store.sdo
         if sdo.busy:
             sdo.check_timeout(now * 1e-6)
-        if self.sync_period_us and self._last_sync_us is not None \
-                and not self._sync_lost_reported \
-                and now - self._last_sync_us > 2 * self.sync_period_us:
+        if now >= self._sync_due_us:
             self._sync_lost()
         self.drive.step()
         if self._operational:
@@ -240,10 +242,18 @@ class ServoNode:
             if pdo.event_tpdos:
                 pdo.poll_events(now)
 
+    def monitor_sync(self, period_us: int) -> None:
+        """0x1006 written: the expected SYNC period (0: no monitoring); monitoring starts with
+        the next SYNC."""
+        self.sync_period_us = period_us
+        self._last_sync_us = None
+        self._sync_due_us = NEVER
+
     def _sync_lost(self) -> None:
         """SYNC monitoring (0x1006 set, a SYNC seen): the set points stopped coming. With the
         power stage enabled that is a fault (EMCY 0xFF10); otherwise a warning."""
         self._sync_lost_reported = True
+        self._sync_due_us = NEVER  # (reported once; the next SYNC re-arms the monitor)
         if self.drive.sm.power_on and not self.drive.faulted:
             self.drive.raise_fault(EMCY_SYNC_LOST)
         else:

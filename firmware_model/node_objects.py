@@ -133,8 +133,7 @@ def _communication_actions(node: ServoNode) -> dict[str, Action]:
         node.emcy.history.clear()
 
     def cycle_period(sub: int, v: int) -> None:
-        node.sync_period_us = v
-        node._last_sync_us = None  # monitoring starts with the next SYNC
+        node.monitor_sync(v)
 
     return {
         "sync_cob_id": sync_cob_id, "cycle_period": cycle_period, "emcy_cob_id": emcy_cob_id,

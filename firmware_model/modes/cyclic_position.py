@@ -58,12 +58,15 @@ class CyclicSynchronousPosition(OperationMode):
         d = self.drive
         if self.valid:
             dem = d.demand
-            self.elapsed_us = e = self.elapsed_us + d.dt_us
-            T_us = max(d.params.interpolation_period_us, d.dt_us)
+            dt_us = d.dt_us
+            self.elapsed_us = e = self.elapsed_us + dt_us
+            T_us = d.params.interpolation_period_us
+            if T_us < dt_us:
+                T_us = dt_us
             if e > T_us:  # the next SYNC is late: hold the target (at e == T it is just
                 #           reached, with this step's velocity, as the next one begins)
                 dem.position, dem.velocity = self.to, 0.0
-                self.elapsed_us = T_us + d.dt_us
+                self.elapsed_us = T_us + dt_us
             else:
                 s = e / T_us
                 c3, c2, c1, c0 = self.coefficients
