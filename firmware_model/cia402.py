@@ -61,6 +61,11 @@ STATE_MASKS: dict[State, tuple[int, int]] = {
 BRAKE_RELEASED_STATES = frozenset(
     {State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE})
 POWER_ON_STATES = frozenset({State.SWITCHED_ON, *BRAKE_RELEASED_STATES})
+_FAULT_REACTION_ACTIVE = State.FAULT_REACTION_ACTIVE  # (an Enum attribute look-up is slow)
+# statusword bit 5 (quick stop) reads 0 in these (CiA 402: it is active low)
+_QUICK_STOP_BIT_CLEAR = frozenset({State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE,
+                                   State.FAULT, State.NOT_READY_TO_SWITCH_ON,
+                                   State.SWITCH_ON_DISABLED})
 
 
 def state_from_statusword(statusword: int) -> State | None:
@@ -237,9 +242,10 @@ class PowerStateMachine:
     @property
     def power_on(self) -> bool:
         """High-level power applied (statusword bit 4, voltage enabled)."""
-        if self.state == State.FAULT_REACTION_ACTIVE:
+        state = self.state
+        if state is _FAULT_REACTION_ACTIVE:
             return self._fra_powered
-        return self.state in POWER_ON_STATES
+        return state in POWER_ON_STATES
 
     @property
     def brake_release_allowed(self) -> bool:
@@ -270,11 +276,11 @@ class PowerStateMachine:
     @property
     def statusword_state_bits(self) -> int:
         """Bits 0..6 for the state, with bit 4 (voltage enabled) and bit 5 (quick stop)."""
-        bits = STATE_BITS[self.state]
+        state = self.state
+        bits = STATE_BITS[state]
         if self.power_on:
             bits |= 0x0010
-        if self.state not in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE, State.FAULT,
-                              State.NOT_READY_TO_SWITCH_ON, State.SWITCH_ON_DISABLED):
+        if state not in _QUICK_STOP_BIT_CLEAR:
             bits |= 0x0020
         return bits
 

@@ -43,7 +43,12 @@ from firmware_model.profile import Demand, ramp_to_standstill
 from firmware_model.servo import ServoLaw
 from firmware_model.swing_time import WarningTracks
 
+# enum members as module constants: an Enum class attribute costs ~0.1 us per look-up, and the
+# servo tick would make several
 _ENABLED = State.OPERATION_ENABLED
+_NO_RAMP = StopRamp.NONE
+_RELEASED, _ENGAGED = BrakeState.RELEASED, BrakeState.ENGAGED
+_FAULT_STATES = (State.FAULT_REACTION_ACTIVE, State.FAULT)
 
 SUPPORTED_MODES = FULL_PROFILE.modes  # the full profile's; a drive takes its profile's
 
@@ -194,17 +199,18 @@ class Drive:
 
     @property
     def faulted(self) -> bool:
-        return self.sm.state in (State.FAULT_REACTION_ACTIVE, State.FAULT)
+        return self.sm.state in _FAULT_STATES
 
     @property
     def operation_enabled(self) -> bool:
-        return self.sm.state == State.OPERATION_ENABLED
+        return self.sm.state is _ENABLED
 
     @property
     def following_command(self) -> bool:
         """The drive follows the master's set points (bit 12 of the cyclic modes)."""
-        return (self.sm.state == State.OPERATION_ENABLED and self.sm.pending is None
-                and self.brake.is_open and not self.halted)
+        sm = self.sm
+        return (sm.state is _ENABLED and sm.pending is None and self.brake.state is _RELEASED
+                and not self.halted)
 
     # ---- the servo tick -------------------------------------------------------------------------
     def step(self) -> None:
@@ -264,14 +270,14 @@ class Drive:
             self.in_window_since_us = None
         if sm.pending is not None or state is not _ENABLED:
             # (in Operation enabled with nothing pending the state machine has nothing to do)
-            sm.update(stopped, brake.state is BrakeState.ENGAGED)
+            sm.update(stopped, brake.state is _ENGAGED)
             self._after_transitions()
 
     def _demand(self, mode: OperationMode, p: float, v: float, state: State,
                 ramp: StopRamp | None) -> tuple[float, bool, bool]:
         """This tick's demand: a stop ramp, a hold while the brake moves, the halt ramp, or
         the mode's. Returns (torque feed-forward, position control on, stop ramp ended)."""
-        servo_on = state in BRAKE_RELEASED_STATES and ramp is not StopRamp.NONE
+        servo_on = state in BRAKE_RELEASED_STATES and ramp is not _NO_RAMP
         if not (servo_on and (ramp is not None or self.halted)):
             self._stop_started_us = None  # no stop in progress: the next one starts afresh
         self.internal_limit = mode.limited
@@ -282,7 +288,7 @@ class Drive:
             return 0.0, False, abs(v) <= self.params.standstill_velocity
         if ramp is not None:
             return 0.0, True, self._follow_stop_ramp(ramp)
-        if self.parked or self.brake.state is not BrakeState.RELEASED:
+        if self.parked or self.brake.state is not _RELEASED:
             # Brake releasing (hold where we are; set points are not followed yet), or
             # closing/closed after a segment move ended (hold until it has closed).
             if self.hold_position is None:
@@ -307,7 +313,7 @@ class Drive:
             sw |= 0x0400
         if self.internal_limit:
             sw |= 0x0800
-        if self.brake.is_open:
+        if self.brake.state is _RELEASED:
             sw |= self._brake_open_mask  # manufacturer-specific (full profile: bit 14)
         return sw
 

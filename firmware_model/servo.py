@@ -35,12 +35,18 @@ class ServoLaw:
         g = self.gains
         err = p_d - p
         tau = g.kp * err + g.kd * (v_d - v) + tau_ff
-        if g.ki and g.integral_limit > 0.0:
+        ki, lim = g.ki, g.integral_limit
+        if ki and lim > 0.0:
+            integral = self.integral
             if not self.saturated:
-                self.integral += g.ki * err * dt
-                lim = g.integral_limit
-                self.integral = max(-lim, min(lim, self.integral))
-            tau += self.integral
+                integral += ki * err * dt
+                # clamped to [-lim, lim] (a NaN goes to lim, as max(-lim, min(lim, x)) does)
+                if not integral <= lim:
+                    integral = lim
+                elif integral < -lim:
+                    integral = -lim
+                self.integral = integral
+            tau += integral
         if tau > tau_max:
             self.saturated = True
             return tau_max

@@ -43,6 +43,11 @@ class JointStatus(IntFlag):
     STOPPED = 0x10
 
 
+# as module constants: an Enum class attribute look-up costs ~0.1 us, and these are per tick
+_RUNNING, _TERMINATED = JointStatus.RUNNING, JointStatus.TERMINATED
+_FREE, _FORCE, _NODRIVE = InertiaControl.FREE, InertiaControl.FORCE, InertiaControl.NODRIVE
+
+
 class DriveRefusalError(Exception):
     """A request the drive cannot take in its present state (SDO abort 0x08000022)."""
 
@@ -160,23 +165,24 @@ class SegmentTable(OperationMode):
         s = f.sample()
         dem.position, dem.velocity = s.position, s.velocity
         self.inertia_control = int(s.control)
-        if s.control == InertiaControl.FREE:
+        control = s.control
+        if control == _FREE:
             return 0.0, False
-        if s.control == InertiaControl.FORCE:
+        if control == _FORCE:
             return s.gravity, False
-        if s.control == InertiaControl.NODRIVE:
+        if control == _NODRIVE:
             return 0.0, True
         return s.inertia * s.acceleration + s.gravity, True
 
     def status_bits(self) -> int:
-        return (BIT_SETPOINT_ACK if self.joint_status & JointStatus.RUNNING else 0) | \
+        return (BIT_SETPOINT_ACK if self.joint_status & _RUNNING else 0) | \
             (BIT_FOLLOWING_ERROR if self.drive.following_error_flag else 0)
 
     def target_reached(self, p: float, v: float) -> bool:
         d = self.drive
         if d.halted:
             return abs(v) <= d.params.standstill_velocity
-        return bool(self.joint_status & JointStatus.TERMINATED)
+        return bool(self.joint_status & _TERMINATED)
 
     def halted_step(self, stopped: bool) -> None:
         if self.follower is not None:
