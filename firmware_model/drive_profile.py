@@ -22,15 +22,13 @@ config names it per joint (``profile: plain``).
 
 from __future__ import annotations
 
-import copy
-import functools
 from dataclasses import dataclass
 from pathlib import Path
 
 import canopen
-from canopen.objectdictionary import ODArray, ODRecord
 
 from firmware_model import object_map
+from hal_hil.drives import load_dictionary
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_EDS = CONFIGS / "servo_drive.eds"
@@ -64,24 +62,17 @@ class DriveProfile:
     def object_dictionary(self, node_id: int, eds: str | Path | None = None
                           ) -> tuple[canopen.ObjectDictionary, frozenset[int]]:
         """A fresh dictionary for one node (values differ per node id) and the indices in it
-        that are internal only. ``eds`` replaces the profile's public EDS."""
-        od = canopen.import_od(str(eds or self.eds), node_id)
+        that are internal only. ``eds`` replaces the profile's public EDS. (Each EDS file is
+        parsed once per process: ``load_dictionary`` copies that parse for the node, since a
+        rack builds one dictionary per drive and a test suite one rack per test.)"""
+        od = load_dictionary(eds or self.eds, node_id)
         hidden: set[int] = set()
         if self.internal_eds is not None:
-            internal = _parsed(str(self.internal_eds))
-            per_node = None
+            internal = load_dictionary(self.internal_eds, node_id)  # (this node's own copy)
             for index in internal:
-                if index in od:
-                    continue
-                obj = internal[index]
-                members = obj.values() if isinstance(obj, (ODRecord, ODArray)) else [obj]
-                if any(v.relative for v in members):  # a $NODEID default: parse for this node
-                    per_node = per_node or canopen.import_od(str(self.internal_eds), node_id)
-                    obj = per_node[index]
-                else:  # node-independent: a copy of the one parse (EDS parsing is slow)
-                    obj = copy.deepcopy(obj, {id(internal): od})
-                od.add_object(obj)
-                hidden.add(index)
+                if index not in od:
+                    od.add_object(internal[index])  # (its parent becomes this dictionary)
+                    hidden.add(index)
         return od, frozenset(hidden)
 
 
@@ -104,11 +95,6 @@ PLAIN_PROFILE = DriveProfile(
     warning_tracks=False,
     brake_open_bit=None,
 )
-
-@functools.lru_cache(maxsize=4)
-def _parsed(eds: str) -> canopen.ObjectDictionary:
-    return canopen.import_od(eds, 1)
-
 
 PROFILES = {p.name: p for p in (FULL_PROFILE, PLAIN_PROFILE)}
 

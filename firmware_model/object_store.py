@@ -299,6 +299,9 @@ class ObjectStore(canopen.LocalNode):
     def live(self, index: int, subindex: int, getter: Getter) -> None:
         """The object's value is ``getter()`` whenever it is read (SDO upload or TPDO)."""
         self._getters[(index, subindex)] = getter
+        self.live_version += 1  # (what a PDO compiled before reads may have changed)
+
+    live_version = 0
 
     def on_write(self, index: int, handler: Handler, config: bool = True) -> None:
         """Call ``handler(subindex, value)`` before a write is stored; it may raise
@@ -307,6 +310,10 @@ class ObjectStore(canopen.LocalNode):
         self._handlers[index] = handler
         if config:
             self._config.append(index)
+
+    def live_indices(self) -> set[int]:
+        """The objects with a live sub-index: their values do not follow from what is stored."""
+        return {index for index, _ in self._getters}
 
     def getter(self, index: int, subindex: int) -> Getter:
         """A fast reader of the object's current value (for PDO packing)."""

@@ -184,13 +184,24 @@ class PdoEngine:
     version = 0  # bumped on every recompilation: routing tables key on it
 
     def compile(self) -> None:
+        """Recompile every PDO from its parameters, once something marked them changed (a
+        write to 0x1400-0x1BFF, a reset).
+
+        A master remaps one PDO at a time and whoever routes frames recompiles after each of
+        its writes (the rack: at the next frame), so most PDOs in a recompilation are as they
+        were. What a PDO compiles to follows from the stored bytes of its two objects (the
+        dictionary, its defaults and the object store's getters do not change, or bump
+        ``live_version``), so it is kept by those bytes and copied (``_kept``); only a PDO whose
+        bytes changed is read and built object by object again. Every recompilation still
+        makes new CompiledPdo objects with their run-time state reset, as before."""
         if not self._dirty:
             return
         self._dirty = False
         self.version += 1
         old_tx = {p.number: p for p in self.tpdos}
-        self.rpdos = [self._compile(0x1400 + n, 0x1600 + n, n, False) for n in range(4)]
-        self.tpdos = [self._compile(0x1800 + n, 0x1A00 + n, n, True) for n in range(4)]
+        live = self.store.live_indices()
+        self.rpdos = [self._compile(0x1400 + n, 0x1600 + n, n, False, live) for n in range(4)]
+        self.tpdos = [self._compile(0x1800 + n, 0x1A00 + n, n, True, live) for n in range(4)]
         for p in self.tpdos:  # keep run-time counters across a recompilation
             if p.number in old_tx and old_tx[p.number].cob_id == p.cob_id:
                 p.last_sent_us = old_tx[p.number].last_sent_us
@@ -198,7 +209,33 @@ class PdoEngine:
         self.sync_tpdos = [p for p in self.tpdos if p.valid and p.trans_type <= 240]
         self.event_tpdos = [p for p in self.tpdos if p.valid and p.trans_type >= 254]
 
-    def _compile(self, comm: int, mapping: int, n: int, is_tx: bool) -> CompiledPdo:
+    _KEEP = 256  # compiled PDOs kept per engine (then started afresh)
+    _kept: dict[tuple[Any, ...], CompiledPdo] | None = None
+
+    def _compile(self, comm: int, mapping: int, n: int, is_tx: bool,
+                 live: set[int]) -> CompiledPdo:
+        """One PDO compiled: a copy of the one compiled from the same stored bytes (not where
+        either object is live: a getter's value is not in the store), else built."""
+        if comm in live or mapping in live:
+            return self._build(comm, mapping, n, is_tx)
+        stored = self.store.data_store
+        key = (comm, self.store.live_version, tuple(sorted(stored.get(comm, {}).items())),
+               tuple(sorted(stored.get(mapping, {}).items())))
+        kept = self._kept
+        if kept is None:
+            kept = self._kept = {}
+        t = kept.get(key)
+        if t is None:
+            if len(kept) >= self._KEEP:
+                kept.clear()
+            t = kept[key] = self._build(comm, mapping, n, is_tx)  # (never sent: a template)
+        return CompiledPdo(number=t.number, cob_id=t.cob_id, valid=t.valid,
+                           trans_type=t.trans_type, inhibit_us=t.inhibit_us,
+                           event_timer_us=t.event_timer_us, entries=list(t.entries),
+                           size=t.size, fmt=t.fmt, getters=list(t.getters),
+                           writers=list(t.writers))
+
+    def _build(self, comm: int, mapping: int, n: int, is_tx: bool) -> CompiledPdo:
         v = self.store.value
         cob = v(comm, 1)
         p = CompiledPdo(number=n, cob_id=cob & 0x7FF, valid=not cob & PDO_INVALID,

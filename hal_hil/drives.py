@@ -1,4 +1,5 @@
-"""What a drive can do, from its EDS, and the PDO layout the host gives it. No I/O.
+"""What a drive can do, from its EDS, and the PDO layout the host gives it. No I/O but reading
+an EDS (:func:`load_dictionary`: each file parsed once per process).
 
 Vendors differ in which objects their drives have, not in what the objects mean: CiA 402 fixes
 the meaning of 0x6000-0x67FF, and the EDS (the file a vendor ships) says which of them this
@@ -13,12 +14,20 @@ and object kind all match docs/protocol.md, never by index alone.
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import gc
+import os
+import pickle
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 
 import canopen
 from canopen.objectdictionary import ODArray, ODRecord, ODVariable
+from canopen.objectdictionary.eds import _convert_variable
 
 from hal_hil.cia402 import Mode, modes_supported
 
@@ -100,13 +109,77 @@ class Capabilities:
         return (index, sub) in self.objects
 
 
-def _variables(od: canopen.ObjectDictionary):
-    for obj in od.values():
+def _variables(od: canopen.ObjectDictionary
+               ) -> Iterator[tuple[int, int, ODVariable]]:
+    """Every variable, by index then sub-index, as ``od.values()`` and each record's
+    ``values()`` give them, from their dictionaries directly (canopen's mapping protocol
+    looks each one up by name first: most of the host's boot-time work on a dictionary)."""
+    indices = od.indices
+    for index in sorted(indices):
+        obj = indices[index]
         if isinstance(obj, ODVariable):
             yield obj.index, 0, obj
         elif isinstance(obj, ODRecord | ODArray):
-            for var in obj.values():
+            subs = obj.subindices
+            for sub in sorted(subs):
+                var = subs[sub]
                 yield obj.index, var.subindex, var
+
+
+# ---- EDS files, parsed once per process ---------------------------------------------------------
+# canopen.import_od costs some 30 ms per EDS (configparser), and a rack and its host load the same
+# file once per node on each side: twelve parses per embedded boot, per test. The dictionary
+# differs between nodes only where a value names $NODEID, so each file is parsed once (for node
+# _PARSE_ID), kept pickled (unpickling is a deep copy at a fifth of copy.deepcopy's cost), and
+# each caller gets its own copy with its node's $NODEID values worked out as canopen does.
+_PARSE_ID = 1
+
+
+@functools.lru_cache(maxsize=16)
+def _pickled(path: str, mtime_ns: int, size: int) -> bytes:
+    """The parse of one version of one EDS file (the stat in the key: a rewritten file is
+    parsed again)."""
+    return pickle.dumps(canopen.import_od(path, _PARSE_ID), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _members(od: canopen.ObjectDictionary) -> Iterator[ODVariable]:
+    for obj in od.indices.values():
+        if isinstance(obj, ODVariable):
+            yield obj
+        else:
+            yield from obj.subindices.values()
+
+
+def load_dictionary(eds: str | Path, node_id: int) -> canopen.ObjectDictionary:
+    """``canopen.import_od(eds, node_id)``, object for object, without parsing the file again:
+    a fresh copy (the caller may change it) of the one parse, its $NODEID defaults and
+    parameter values resolved for ``node_id`` by canopen's own conversion."""
+    path = str(eds)
+    if not path.lower().endswith((".eds", ".dcf")):  # (an EPF has no $NODEID: canopen's own)
+        return canopen.import_od(path, node_id)
+    st = os.stat(path)
+    data = _pickled(path, st.st_mtime_ns, st.st_size)
+    # Unpickling makes a few thousand objects that all live on: with the cyclic collector
+    # off meanwhile it takes half the time in a big process (a test session's), and a cycle
+    # it could have found is left for the collector's next run.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        od: canopen.ObjectDictionary = pickle.loads(data)
+    finally:
+        if collecting:
+            gc.enable()
+    if node_id == _PARSE_ID:
+        return od
+    if od.node_id == _PARSE_ID:  # (set from the argument where the file has DeviceComissioning)
+        od.node_id = node_id
+    for var in _members(od):
+        for raw_attr, attr in (("default_raw", "default"), ("value_raw", "value")):
+            raw = getattr(var, raw_attr, None)
+            if raw is not None and "$NODEID" in raw:
+                with contextlib.suppress(ValueError):  # (as canopen's parser: left unset)
+                    setattr(var, attr, _convert_variable(node_id, var.data_type, raw))
+    return od
 
 
 def capabilities(od: canopen.ObjectDictionary) -> Capabilities:

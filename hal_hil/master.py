@@ -39,6 +39,7 @@ from hal_hil.drives import (
     Pdo,
     capabilities,
     interpolation_period,
+    load_dictionary,
     pdo_layout,
 )
 from hal_hil.joint_link import JointLink
@@ -119,7 +120,9 @@ class Master:
         self.joints: dict[int, JointLink] = {}
         self.notes: list[str] = []  # said once: what the host falls back to, per joint
         for jc in cfg.joints:
-            node = self.net.add_node(canopen.RemoteNode(jc.node_id, str(jc.eds)))
+            # (the EDS parsed once per process, not once per joint: load_dictionary)
+            od = load_dictionary(jc.eds, jc.node_id)
+            node = self.net.add_node(canopen.RemoteNode(jc.node_id, od))
             caps = capabilities(node.object_dictionary)
             try:
                 layout = pdo_layout(caps, jc.drive, jc.node_id, jc.name, MODES[jc.mode])

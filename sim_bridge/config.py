@@ -211,10 +211,24 @@ def _obstacles(raw: dict, path: Path, model: _JointRanges) -> tuple[Obstacle, ..
     return tuple(out)
 
 
+# libyaml's parser where PyYAML has it (a rack's config in under a millisecond instead of
+# some 7 ms: every embedded boot, every test, reads one), with the same safe constructor
+_FAST_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _parse_yaml(text: str) -> object:
+    """``yaml.safe_load(text)``; a document it refuses is parsed again by the pure-Python
+    loader, so that the error (and its message) is the one ``safe_load`` gives."""
+    try:
+        return yaml.load(text, Loader=_FAST_LOADER)  # (a safe loader: SafeConstructor)
+    except yaml.YAMLError:
+        return yaml.safe_load(text)
+
+
 def load_rack_config(path: str | Path) -> RackConfig:
     path = Path(path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = _parse_yaml(path.read_text())
     except OSError as exc:
         raise ConfigError(path, "(file)", exc.strerror or str(exc)) from None
     except yaml.YAMLError as exc:
