@@ -49,6 +49,8 @@ EMCY_SYNC_LOST = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (mon
 EMCY_CAN_PASSIVE = 0x8120  # CAN controller in error passive (CiA 301)
 EMCY_BUS_OFF_RECOVERED = 0x8140  # recovered from bus-off (CiA 301); also the bus-off fault
 
+_OPERATIONAL = NmtState.OPERATIONAL  # (per frame: an Enum attribute look-up is slow)
+
 Transmit = Callable[[int, bytes], None]
 
 
@@ -180,7 +182,7 @@ class ServoNode:
             return
         self.pdo.compile()
         rpdo = self.pdo.rx_by_cob.get(can_id)
-        if rpdo is not None and state == NmtState.OPERATIONAL:
+        if rpdo is not None and state is _OPERATIONAL:
             self.pdo.on_rpdo(rpdo, bytes(data))
 
     def _nmt_command(self, cs: int) -> None:
@@ -205,13 +207,13 @@ class ServoNode:
         self._sync_lost_reported = False
         if self.sync_period_us:  # lost once a tick is more than 2 x 0x1006 past this SYNC
             self._sync_due_us = self.now_us + 2 * self.sync_period_us + 1
-        if self.nmt.state == NmtState.OPERATIONAL:
+        if self.nmt.state is _OPERATIONAL:
             self.pdo.apply_latched()
         self.drive.on_sync()
 
     def transmit_sync_pdos(self) -> None:
         """SYNC: send the synchronous TPDOs that are due (operational only)."""
-        if self.nmt.state == NmtState.OPERATIONAL:
+        if self.nmt.state is _OPERATIONAL:
             self.pdo.on_sync(self.now_us)
 
     # ---- time -----------------------------------------------------------------------------------
