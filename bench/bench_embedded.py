@@ -352,14 +352,9 @@ def profile(case: dict[str, Any], args: argparse.Namespace) -> None:
     samples inside ``_program_run_for`` summed per function by bench/profile_rack.py's
     ``speedscope_summary``."""
     if args.pyspy is not None:
-        exe = shutil.which("py-spy") or str(Path(sys.executable).parent / "py-spy")
-        child = [sys.executable, __file__, "--child", json.dumps(case)]
-        rc = subprocess.run([exe, "record", "--format", "speedscope", "--rate", "1000",
-                             "-o", str(args.pyspy), "--", *child],
-                            stdout=subprocess.DEVNULL).returncode
-        if rc:
-            sys.exit(rc)
-        from bench.profile_rack import speedscope_summary
+        from bench.profile_rack import record_pyspy, speedscope_summary
+
+        record_pyspy([sys.executable, __file__, "--child", json.dumps(case)], args.pyspy)
 
         print(json.dumps(speedscope_summary(args.pyspy, args.top), indent=2))
         return

@@ -38,6 +38,18 @@ def table(stats: pstats.Stats, key: int, top: int, total: float) -> list[dict]:
     return out
 
 
+def record_pyspy(child: list[str], out: Path) -> None:
+    """Run ``child`` (a command line) under py-spy at 1 kHz, its speedscope profile to ``out``;
+    exits with py-spy's status if it fails."""
+    exe = shutil.which("py-spy") or str(Path(sys.executable).parent / "py-spy")
+    if not Path(exe).exists():
+        sys.exit("py-spy is not installed (pip install py-spy)")
+    rc = subprocess.run([exe, "record", "--format", "speedscope", "--rate", "1000",
+                         "-o", str(out), "--", *child], stdout=subprocess.DEVNULL).returncode
+    if rc:
+        sys.exit(rc)
+
+
 def speedscope_summary(path: Path, top: int) -> dict:
     """Own and inclusive shares per function of the samples taken inside the bus's run loop
     (``run_for``: the measured run and its 0.2 s warm-up; imports and set-up left out), from
@@ -78,16 +90,9 @@ def main() -> None:
         print(json.dumps(run_case(sync_us, args.seconds, args.fitted)))
         return
     if args.pyspy is not None:
-        exe = shutil.which("py-spy")
-        if exe is None:
-            sys.exit("profile_rack.py: py-spy is not installed (pip install py-spy)")
         child = [sys.executable, __file__, "--bare", "--sync-ms", str(args.sync_ms),
                  "--seconds", str(args.seconds)] + (["--fitted"] if args.fitted else [])
-        rc = subprocess.run([exe, "record", "--format", "speedscope", "--rate", "1000",
-                             "-o", str(args.pyspy), "--", *child],
-                            stdout=subprocess.DEVNULL).returncode
-        if rc:
-            sys.exit(rc)
+        record_pyspy(child, args.pyspy)
         print(json.dumps(speedscope_summary(args.pyspy, args.top), indent=2))
         return
     prof = cProfile.Profile()

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from hal_hil.estimation import JointEstimator
+from tests.test_estimation_gain import filterpy_filter
 
 
 def test_velocity_from_quantised_positions_without_differentiating_the_noise():
@@ -39,20 +40,11 @@ def test_bad_parameters_are_refused():
 
 
 def test_the_written_out_filter_is_filterpys_kalman_filter_sample_by_sample():
-    from filterpy.common import Q_discrete_white_noise
-    from filterpy.kalman import KalmanFilter
-
     dt, cpu = 0.01, 2 ** 20 / (2 * np.pi)
     est = JointEstimator("j", dt, cpu)
-    kf = KalmanFilter(dim_x=3, dim_z=1)
-    kf.F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-    kf.H = np.array([[1.0, 0.0, 0.0]])
-    kf.R = np.array([[1.0 / cpu ** 2]])
-    kf.Q = Q_discrete_white_noise(dim=3, dt=dt, var=4.0)
-    kf.P = np.diag([1e-6, 1.0, 100.0])
     rng = np.random.default_rng(7)
     z = np.round((np.sin(np.arange(400) * 0.03) + rng.normal(0, 1e-5, 400)) * cpu) / cpu
-    kf.x = np.array([z[0], 0.0, 0.0])
+    kf = filterpy_filter(dt, cpu, z[0])
     est.update(z[0])
     for m in z[1:]:
         kf.predict()
