@@ -41,15 +41,26 @@ Action = Callable[[int, Any], None]
 
 
 def _int32(x: float) -> int:
+    """An INTEGER32 actual value: rounded (half to even), saturated, NaN as 0 (every TPDO
+    packs some, so comparisons rather than max/min calls)."""
     if x != x:
         return 0
-    return max(-0x80000000, min(0x7FFFFFFF, round(x)))
+    if x >= 2147483647.0:
+        return 0x7FFFFFFF
+    if x <= -2147483648.0:
+        return -0x80000000
+    return round(x)
 
 
 def _int16(x: float) -> int:
+    """An INTEGER16 actual value, as :func:`_int32`."""
     if x != x:
         return 0
-    return max(-0x8000, min(0x7FFF, round(x)))
+    if x >= 32767.0:
+        return 0x7FFF
+    if x <= -32768.0:
+        return -0x8000
+    return round(x)
 
 
 def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
@@ -60,6 +71,10 @@ def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
     def seg() -> Any:
         return node.drive.segments
 
+    def position_actual() -> int:  # (in TPDO1 at every SYNC: no nested call)
+        d = node.drive
+        return _int32(d.position * d.params.counts_per_unit)
+
     def history() -> int:
         h = node.emcy.history
         return h[sub - 1] if sub <= len(h) else 0
@@ -68,7 +83,7 @@ def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
         "statusword": lambda: node.drive.statusword,
         "mode_display": lambda: node.drive.mode,
         "position_demand": lambda: _int32(node.drive.set_point * cpu()),
-        "position_actual": lambda: _int32(node.drive.position * cpu()),
+        "position_actual": position_actual,
         "velocity_actual": lambda: _int32(node.drive.velocity * cpu()),
         "torque_actual": lambda: _int16(
             node.drive.torque / node.drive.params.rated_torque * 1000.0),
