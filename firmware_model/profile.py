@@ -48,7 +48,8 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
     (a reversal), it brakes at ``decel`` first; faster than ``v_max`` (lowered mid-move), it
     slows at ``decel``. It only looks at the present state, so a target or limit that changes
     mid-move is followed smoothly; a target moved closer than the stopping distance is passed
-    and approached again.
+    and approached again. A demand within 1e-12 of the target and slower than 1e-12 is on it
+    (it lands there in this step).
     """
     v_max = max(v_max, 1e-12)
     accel = max(accel, 1e-12)
@@ -75,8 +76,11 @@ def profile_step(d: Demand, target: float, v_max: float, accel: float, decel: fl
     v_new = direction * new
     d.position += 0.5 * (v + v_new) * dt
     d.velocity = v_new
-    if (target - d.position) * direction <= 0.0 and abs(v_new) <= 2.0 * c:
-        d.position, d.velocity = target, 0.0  # on it or passed it at a crawl
+    if (target - d.position) * direction <= 0.0 and abs(v_new) <= 2.0 * c \
+            and abs(v) <= c * (1.0 + 1e-9):
+        # on it or passed it at a crawl, slow enough that stopping here takes no more than
+        # one braking step (from faster it passes and comes back at decel)
+        d.position, d.velocity = target, 0.0
         return True
     if v_new == -v and abs(target - d.position) <= abs(v) * dt:
         # A step that reversed at half a braking step's speed moved nothing: within c dt / 8

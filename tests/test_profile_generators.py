@@ -35,10 +35,15 @@ def accelerations(steps) -> list[float]:
     return [(b[1] - a[1]) / DT for a, b in itertools.pairwise(steps)]
 
 
+ARRIVED = 1e-12  # profile_step: within this of the target and at rest is on it
+
+
 def assert_no_jump(steps) -> None:
-    """Each step moves at most what its velocities cover (the landing step: half of it)."""
+    """Each step moves at most what its velocities cover (the landing step: half of it), or
+    by at most ARRIVED onto the target from rest (profile_step's arrival tolerance)."""
     for (p0, v0), (p1, v1) in itertools.pairwise(steps):
-        assert abs(p1 - p0) <= max(abs(v0), abs(v1)) * DT * (1 + 1e-9) + 1e-15, (p0, v0, p1)
+        assert abs(p1 - p0) <= max(abs(v0), abs(v1)) * DT * (1 + 1e-9) + 1e-15 or (
+            abs(p1 - p0) < ARRIVED and abs(v0) < ARRIVED and v1 == 0.0), (p0, v0, p1)
 
 
 def test_the_first_step_from_rest_accelerates_at_accel_exactly():
@@ -161,6 +166,11 @@ def test_degenerate_limits_are_taken_as_tiny_not_as_one():
 # found by hypothesis: near the target the braking alternated +-c/2 and never arrived
 @example(p0=0.9188131800244836, target=-0.44597360082844495, v0=0.0, v_max=1.0,
          accel=0.9188131800244836, decel=0.1)
+# found by hypothesis: a target within the arrival tolerance, from rest, is taken at once
+@example(p0=0.0, target=3.281908287509807e-13, v0=8.493135017552562e-164, v_max=1.0,
+         accel=1.0, decel=1.0)
+# found by hypothesis: on the target at twice a braking step's speed: no landing at 2x decel
+@example(p0=0.0, target=0.0, v0=0.001953125, v_max=1.0, accel=1.0, decel=1.0)
 @given(p0=st.floats(-2, 2), target=st.floats(-2, 2), v0=st.floats(-0.5, 0.5),
        v_max=st.floats(0.05, 2.0), accel=st.floats(0.1, 5.0), decel=st.floats(0.1, 5.0))
 def test_any_move_arrives_exactly_within_its_limits(p0, target, v0, v_max, accel, decel):
