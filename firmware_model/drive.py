@@ -15,9 +15,6 @@ per mode, kept for the drive's life; the drive holds what all modes share.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
-
 from firmware_model.brake import COMMANDED_CLOSED, Brake, BrakeState
 from firmware_model.cia402 import (
     BRAKE_RELEASED_STATES,
@@ -28,6 +25,7 @@ from firmware_model.cia402 import (
     State,
     StopRamp,
 )
+from firmware_model.drive_params import DriveParams
 from firmware_model.drive_profile import FULL_PROFILE, MODE_NONE, DriveProfile
 from firmware_model.modes import MODE_CLASSES, OperationMode
 from firmware_model.modes.segment_table import (
@@ -41,7 +39,6 @@ from firmware_model.modes.segment_table import (
 from firmware_model.port import JointPort
 from firmware_model.profile import Demand, ramp_to_standstill
 from firmware_model.servo import ServoLaw
-from firmware_model.swing_time import WarningTracks
 
 # enum members as module constants: an Enum class attribute costs ~0.1 us per look-up, and the
 # servo tick would make several
@@ -57,34 +54,6 @@ EMCY_FOLLOWING_ERROR = 0x8611
 # 0x605D halt option code -> ramp (1 slow down, 2 quick stop, 3 current, 4 voltage limit)
 HALT_RAMPS = {1: StopRamp.SLOW_DOWN, 2: StopRamp.QUICK_STOP, 3: StopRamp.CURRENT_LIMIT,
               4: StopRamp.VOLTAGE_LIMIT}
-
-@dataclass
-class DriveParams:
-    """Configuration the drive works from, in SI units (the node converts from the OD)."""
-
-    counts_per_unit: float = 1e6
-    tau_max: float = 30.0  # N m (0x6072 per mille x 0x6076 rated torque)
-    rated_torque: float = 10.0  # N m
-    following_error_window: float = 0.2  # unit; math.inf when 0x6065 = 0xFFFFFFFF
-    following_error_timeout_us: int = 50_000
-    position_window: float = 0.002
-    position_window_time_us: int = 10_000
-    profile_velocity: float = 1.0
-    profile_acceleration: float = 2.0
-    profile_deceleration: float = 2.0
-    quick_stop_deceleration: float = 8.0
-    sw_min: float = -math.inf
-    sw_max: float = math.inf
-    # None: no warning tracks (a profile without them)
-    tracks: WarningTracks | None = field(
-        default_factory=lambda: WarningTracks(-3.0, -2.8, 2.8, 3.0))
-    standstill_velocity: float = 0.002
-    stop_timeout_us: int = 2_000_000
-    halt_option: int = 1
-    interpolation_period_us: int = 10_000
-    segment_capacity: int = 64
-
-
 
 class Drive:
     """One axis of a CiA 402 servo drive."""

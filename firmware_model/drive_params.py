@@ -1,6 +1,6 @@
-"""The drive's parameters from its object dictionary: the checks a parameter write must pass,
-and the SI parameters (:class:`~firmware_model.drive.DriveParams`, gains, brake delays, option
-codes) the drive works from, recomputed from the dictionary whenever a parameter was written.
+"""The drive's parameters: the SI parameters it works from (:class:`DriveParams`), the checks a
+parameter write to the object dictionary must pass, and the recomputation of the parameters
+(with gains, brake delays, option codes) from the dictionary whenever one was written.
 
 Which objects are parameters is the object map's ``write="param"``; here is what a value must
 satisfy beyond its type and limits, and how it is converted (0x2010:01 counts per unit at the
@@ -11,17 +11,45 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from canopen.sdo import SdoAbortedError
 
 from firmware_model.cia402 import OptionCodes
-from firmware_model.drive import Drive, DriveParams
 from firmware_model.object_store import ABORT_INVALID_VALUE, ABORT_MAX_LESS_MIN
 from firmware_model.swing_time import WarningTrackError, WarningTracks
 
 if TYPE_CHECKING:
+    from firmware_model.drive import Drive
     from firmware_model.drive_profile import DriveProfile
+
+@dataclass
+class DriveParams:
+    """Configuration the drive works from, in SI units (the node converts from the OD)."""
+
+    counts_per_unit: float = 1e6
+    tau_max: float = 30.0  # N m (0x6072 per mille x 0x6076 rated torque)
+    rated_torque: float = 10.0  # N m
+    following_error_window: float = 0.2  # unit; math.inf when 0x6065 = 0xFFFFFFFF
+    following_error_timeout_us: int = 50_000
+    position_window: float = 0.002
+    position_window_time_us: int = 10_000
+    profile_velocity: float = 1.0
+    profile_acceleration: float = 2.0
+    profile_deceleration: float = 2.0
+    quick_stop_deceleration: float = 8.0
+    sw_min: float = -math.inf
+    sw_max: float = math.inf
+    # None: no warning tracks (a profile without them)
+    tracks: WarningTracks | None = field(
+        default_factory=lambda: WarningTracks(-3.0, -2.8, 2.8, 3.0))
+    standstill_velocity: float = 0.002
+    stop_timeout_us: int = 2_000_000
+    halt_option: int = 1
+    interpolation_period_us: int = 10_000
+    segment_capacity: int = 64
+
 
 Value = Callable[..., Any]  # store.value(index, sub=0)
 Check = Callable[[Value, int, Any], None]
