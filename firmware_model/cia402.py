@@ -275,14 +275,12 @@ class PowerStateMachine:
 
     @property
     def statusword_state_bits(self) -> int:
-        """Bits 0..6 for the state, with bit 4 (voltage enabled) and bit 5 (quick stop)."""
+        """Bits 0..6 for the state, with bit 4 (voltage enabled) and bit 5 (quick stop): a
+        table look-up (every TPDO with the statusword asks), made by :func:`_state_bits`."""
         state = self.state
-        bits = STATE_BITS[state]
-        if self.power_on:
-            bits |= 0x0010
-        if state not in _QUICK_STOP_BIT_CLEAR:
-            bits |= 0x0020
-        return bits
+        if state is _FAULT_REACTION_ACTIVE:
+            return _FRA_BITS[self._fra_powered]
+        return _STATE_WORD_BITS[state]
 
     # ---- internals -------------------------------------------------------------------------
     def _enter(self, number: int, target: State) -> None:
@@ -381,3 +379,18 @@ TRANSITIONS: dict[int, tuple[State, State]] = {
     15: (State.FAULT, State.SWITCH_ON_DISABLED),
     16: (State.QUICK_STOP_ACTIVE, State.OPERATION_ENABLED),
 }
+
+
+def _state_bits(state: State, powered: bool) -> int:
+    """Statusword bits 0..6: the state's pattern, bit 4 while high voltage is applied, bit 5
+    (quick stop, active low) outside the states that clear it."""
+    bits = STATE_BITS[state]
+    if powered:
+        bits |= 0x0010
+    if state not in _QUICK_STOP_BIT_CLEAR:
+        bits |= 0x0020
+    return bits
+
+
+_STATE_WORD_BITS = {s: _state_bits(s, s in POWER_ON_STATES) for s in State}
+_FRA_BITS = {p: _state_bits(State.FAULT_REACTION_ACTIVE, p) for p in (False, True)}
