@@ -38,12 +38,16 @@ def accelerations(steps) -> list[float]:
 ARRIVED = 1e-12  # profile_step: within this of the target and at rest is on it
 
 
-def assert_no_jump(steps) -> None:
-    """Each step moves at most what its velocities cover (the landing step: half of it), or
-    by at most ARRIVED onto the target from rest (profile_step's arrival tolerance)."""
-    for (p0, v0), (p1, v1) in itertools.pairwise(steps):
-        assert abs(p1 - p0) <= max(abs(v0), abs(v1)) * DT * (1 + 1e-9) + 1e-15 or (
-            abs(p1 - p0) < ARRIVED and abs(v0) < ARRIVED and v1 == 0.0), (p0, v0, p1)
+def assert_no_jump(steps, decel: float = DECEL) -> None:
+    """Each step moves at most what its velocities cover, except the landing step (the last),
+    which may move by what one braking step's speed covers from rest (decel dt^2: a crawl that
+    reverses to land), or by ARRIVED onto the target from rest (the arrival tolerance)."""
+    for k, ((p0, v0), (p1, v1)) in enumerate(itertools.pairwise(steps), start=1):
+        jump = abs(p1 - p0)
+        landing = k == len(steps) - 1 and v1 == 0.0
+        assert jump <= max(abs(v0), abs(v1)) * DT * (1 + 1e-9) + 1e-15 or (
+            landing and jump <= max(abs(v0) * DT, decel * DT * DT) * (1 + 1e-9)) or (
+            jump < ARRIVED and abs(v0) < ARRIVED and v1 == 0.0), (p0, v0, p1)
 
 
 def test_the_first_step_from_rest_accelerates_at_accel_exactly():
@@ -150,7 +154,7 @@ def test_never_faster_than_what_can_still_stop_in_the_distance_left():
         assert v * v / (2 * 1.0) <= 0.01 - p + 1e-15
     assert max(p for p, _ in steps) <= 0.01
     assert steps[-1] == (0.01, 0.0)
-    assert_no_jump(steps)
+    assert_no_jump(steps, decel=1.0)
 
 
 def test_degenerate_limits_are_taken_as_tiny_not_as_one():
@@ -171,6 +175,8 @@ def test_degenerate_limits_are_taken_as_tiny_not_as_one():
          accel=1.0, decel=1.0)
 # found by hypothesis: on the target at twice a braking step's speed: no landing at 2x decel
 @example(p0=0.0, target=0.0, v0=0.001953125, v_max=1.0, accel=1.0, decel=1.0)
+# found by hypothesis: a crawl away from the target reverses and lands in one step
+@example(p0=1.192092896e-07, target=0.0, v0=1.192092896e-07, v_max=1.0, accel=1.0, decel=1.0)
 @given(p0=st.floats(-2, 2), target=st.floats(-2, 2), v0=st.floats(-0.5, 0.5),
        v_max=st.floats(0.05, 2.0), accel=st.floats(0.1, 5.0), decel=st.floats(0.1, 5.0))
 def test_any_move_arrives_exactly_within_its_limits(p0, target, v0, v_max, accel, decel):
@@ -182,7 +188,7 @@ def test_any_move_arrives_exactly_within_its_limits(p0, target, v0, v_max, accel
     lo, hi = min(p0, target), max(p0, target)
     overshoot = v0 * v0 / (2 * decel) + 2 * max(v_max, abs(v0)) * DT
     assert all(lo - overshoot <= p <= hi + overshoot for p, _ in steps)
-    assert_no_jump(steps)
+    assert_no_jump(steps, decel)
     for a in accelerations(steps):  # never harder than the larger limit (plus rounding)
         assert abs(a) <= max(accel, decel) * (1 + 1e-6) + 1e-6
 
