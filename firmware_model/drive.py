@@ -266,7 +266,7 @@ class Drive:
             return 0.0, not (self.parked and self.brake.is_closed), False
         if self.halted:
             stopped = self._follow_stop_ramp(HALT_RAMPS[self.params.halt_option])
-            mode.halted_step(stopped)
+            self.segments.halted_step(stopped)
             return 0.0, True, stopped
         self.hold_position = None
         tau_ff, servo_on = mode.demand(v)

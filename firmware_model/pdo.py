@@ -56,10 +56,6 @@ def is_restricted(can_id: int) -> bool:
     return any(can_id in r for r in RESTRICTED_IDS)
 
 
-def _refuse(value: Any, raw: bytes) -> None:
-    raise SdoAbortedError(ABORT_NOT_IN_OD)
-
-
 DUMMY_SIZES = {0x0002: 8, 0x0003: 16, 0x0004: 32, 0x0005: 8, 0x0006: 16, 0x0007: 32}
 
 
@@ -255,16 +251,35 @@ class PdoEngine:
                 codes.append(STRUCT_CODES[self.store.find(index, sub).data_type])
                 p.getters.append(self.store.getter(index, sub))
             else:
-                try:
-                    codes.append(STRUCT_CODES[self.store.find(index, sub).data_type])
+                code = self._fixed_code(index, sub)
+                if code is not None and struct.calcsize("<" + code) == n:
+                    codes.append(code)
                     write = self.store.pdo_writer(index, sub)
-                except (SdoAbortedError, KeyError):  # (an EDS's default mapping names an
-                    codes.append(f"{n}s")  #          object it lacks: refused per frame)
-                    write = _refuse
+                else:  # a default mapping that remapping would refuse (a missing object, the
+                    #     wrong length, no fixed size): the generic write, refused per frame
+                    codes.append(f"{n}s")
+                    write = self._generic_writer(index, sub)
                 p.writers.append((write, p.size, p.size + n))
             p.size += n
         p.fmt = struct.Struct("<" + "".join(codes))
         return p
+
+    def _fixed_code(self, index: int, sub: int) -> str | None:
+        """The struct code of a fixed-size object, or None (no such object, or no fixed size)."""
+        try:
+            return STRUCT_CODES.get(self.store.find(index, sub).data_type)
+        except SdoAbortedError:
+            return None
+
+    def _generic_writer(self, index: int, sub: int) -> Callable[[Any, bytes], None]:
+        """An entry written through the store's generic path (its look-up, length check, range
+        check and handler): what every entry went through before writers were compiled."""
+        set_data = self.store.set_data
+
+        def write(value: Any, raw: bytes) -> None:
+            set_data(index, sub, raw)
+
+        return write
 
     # ---- receive --------------------------------------------------------------------------
     def on_rpdo(self, pdo: CompiledPdo, data: bytes) -> None:

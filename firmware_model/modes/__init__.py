@@ -57,9 +57,6 @@ class OperationMode:
     def on_controlword(self, cw: int, rising_bit4: bool) -> None:
         """A controlword was written (after the state machine took it)."""
 
-    def halted_step(self, stopped: bool) -> None:
-        """A tick with halt set (the drive follows its halt ramp); ``stopped``: it has ended."""
-
     def transition(self, number: int) -> None:
         """The state machine took transition ``number`` (called for every mode object)."""
 

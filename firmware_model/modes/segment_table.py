@@ -134,8 +134,10 @@ class SegmentTable(OperationMode):
     # ---- the mode ---------------------------------------------------------------------------
     def on_sync(self) -> None:
         d = self.drive
+        # (not while a mode switch is pending: the switch at the next tick would end the move
+        # it started, leaving a follower no mode runs)
         if self.armed and d.brake.is_open and d.operation_enabled and d.sm.pending is None \
-                and not d.halted:
+                and not d.halted and d.mode_requested == d.mode:
             self.armed = False
             self.follower = SegmentFollower(self.location_table, self.inertia_table)
             self.joint_status = JointStatus.STARTED | JointStatus.RUNNING
@@ -185,6 +187,8 @@ class SegmentTable(OperationMode):
         return bool(self.joint_status & _TERMINATED)
 
     def halted_step(self, stopped: bool) -> None:
+        """A tick with halt set (the drive calls it in any mode, as it does after_step): a
+        running move ends STOPPED and parks once the halt ramp has stopped the joint."""
         if self.follower is not None:
             if not self.stopping:
                 self.stop(JointStatus.STOPPED)
