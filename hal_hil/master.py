@@ -30,15 +30,15 @@ from typing import Any
 import can
 import canopen
 
-from hal_hil import cia402
+from hal_hil import cia402, drive_sdo
 from hal_hil.clock import Clock, HostTimeoutError
 from hal_hil.config import RobotConfig
+from hal_hil.drive_sdo import MasterError
 from hal_hil.drives import (
     STATUSWORD,
     DriveProfileError,
     Pdo,
     capabilities,
-    interpolation_period,
     load_dictionary,
     pdo_layout,
 )
@@ -48,7 +48,6 @@ from hal_hil.rogue import DuplicateWatch, ForeignWatch
 logger = logging.getLogger(__name__)
 canopen_logger = logging.getLogger(canopen.network.__name__)
 
-PDO_INVALID = 0x80000000
 NMT_START, NMT_RESET_NODE = 0x01, 0x81
 MODES = {"csp": cia402.Mode.CSP, "segments": cia402.Mode.SEGMENT_TABLES}
 
@@ -56,10 +55,6 @@ MODES = {"csp": cia402.Mode.CSP, "segments": cia402.Mode.SEGMENT_TABLES}
 # EMCY codes that report a condition the drive runs on (CiA 301 communication warnings); any
 # other non-zero code ends the move of the joint that sent it
 EMCY_WARNINGS = {0x8120: "CAN in error passive mode"}
-
-
-class MasterError(RuntimeError):
-    """A drive that does not boot, answers the wrong identity, or refuses its configuration."""
 
 
 class _Tapped:
@@ -222,7 +217,7 @@ class Master:
         link.emcy_log.append(code)
         if code in EMCY_WARNINGS:
             logger.warning("%s: EMCY 0x%04X (%s), a warning: the drive runs on",
-                           self._who(link), code, EMCY_WARNINGS[code])
+                           drive_sdo.who(link), code, EMCY_WARNINGS[code])
         elif code and self.on_emcy is not None and not self.stopping:
             self.on_emcy(link, code)
         self.clock.changed()
@@ -310,63 +305,19 @@ class Master:
         if self._kernel_sync:
             self._after_sync()
 
-    # ---- SDO ----------------------------------------------------------------------------------
-    @staticmethod
-    def _od_var(link: JointLink, index: int, sub: int) -> canopen.objectdictionary.ODVariable:
-        obj = link.node.object_dictionary[index]
-        if isinstance(obj, canopen.objectdictionary.ODVariable):
-            return obj
-        return obj[sub]
-
-    def _who(self, link: JointLink) -> str:
-        return f"node {link.cfg.node_id} ({link.cfg.name})"
-
+    # ---- SDO (hal_hil/drive_sdo.py) ----------------------------------------------------------
     def write(self, link: JointLink, index: int, sub: int, value: Any) -> None:
         """One SDO download; a refusal is a :class:`MasterError` naming node, object, code."""
-        try:
-            data = self._od_var(link, index, sub).encode_raw(value)
-            link.node.sdo.download(index, sub, data)
-        except canopen.SdoAbortedError as exc:
-            raise MasterError(f"{self._who(link)} refused 0x{index:04X}:{sub:02X} = "
-                              f"{value!r}: abort 0x{exc.code:08X} ({_abort_text(exc)})") \
-                from None
-        except canopen.SdoCommunicationError as exc:
-            raise MasterError(f"{self._who(link)} did not answer 0x{index:04X}:{sub:02X}: "
-                              f"{exc}") from None
-        except (KeyError, TypeError, ValueError, struct.error) as exc:
-            raise MasterError(f"{self._who(link)}: cannot write 0x{index:04X}:{sub:02X} = "
-                              f"{value!r}: {exc}") from None
+        drive_sdo.write(link, index, sub, value)
 
     def read(self, link: JointLink, index: int, sub: int = 0) -> Any:
-        try:
-            return self._od_var(link, index, sub).decode_raw(link.node.sdo.upload(index, sub))
-        except canopen.SdoAbortedError as exc:
-            raise MasterError(f"{self._who(link)}: reading 0x{index:04X}:{sub:02X} refused: "
-                              f"abort 0x{exc.code:08X} ({_abort_text(exc)})") from None
-        except canopen.SdoCommunicationError as exc:
-            raise MasterError(f"{self._who(link)}: reading 0x{index:04X}:{sub:02X} failed: "
-                              f"{exc}") from None
-        except KeyError:
-            raise MasterError(f"{self._who(link)}: 0x{index:04X}:{sub:02X} is not in its EDS") \
-                from None
+        """One SDO upload, decoded by the EDS; a failure is a :class:`MasterError`."""
+        return drive_sdo.read(link, index, sub)
 
     def download_block(self, link: JointLink, index: int, sub: int, data: bytes) -> None:
-        """A large object by SDO block download (about one frame per 7 bytes, one answer per
-        127 frames); a drive that has no block transfer gets a segmented one instead."""
-        try:
-            with link.node.sdo.open(index, sub, "wb", size=len(data),
-                                    block_transfer=True) as stream:
-                stream.write(data)
-        except canopen.SdoAbortedError as exc:
-            if exc.code == 0x05040001:  # block transfer not supported: segmented
-                self.write(link, index, sub, data)
-                return
-            raise MasterError(f"{self._who(link)} refused 0x{index:04X}:{sub:02X} "
-                              f"({len(data)} bytes): abort 0x{exc.code:08X} "
-                              f"({_abort_text(exc)})") from None
-        except canopen.SdoCommunicationError as exc:
-            raise MasterError(f"{self._who(link)} did not answer 0x{index:04X}:{sub:02X}: "
-                              f"{exc}") from None
+        """A large object by SDO block download (segmented where the drive has no block
+        transfer)."""
+        drive_sdo.download_block(link, index, sub, data)
 
     # ---- boot and configuration ---------------------------------------------------------------
     def boot(self, timeout_s: float = 5.0) -> None:
@@ -393,48 +344,9 @@ class Master:
             self._cancels.append(self.clock.call_every(
                 self.cfg.node_timeout_ms * 1e-3 / 4, self._watch_heartbeats))
 
-    def _map_pdo(self, link: JointLink, pdo: Pdo) -> None:
-        """CiA 301 remapping: invalidate, clear, write entries, set count, validate."""
-        w = self.write
-        w(link, pdo.comm, 1, PDO_INVALID | pdo.cob_id)
-        w(link, pdo.comm, 2, pdo.transmission)
-        w(link, pdo.mapping, 0, 0)
-        words = pdo.mapping_words(link.caps)
-        for i, e in enumerate(words, 1):
-            w(link, pdo.mapping, i, e)
-        w(link, pdo.mapping, 0, len(words))
-        w(link, pdo.comm, 1, pdo.cob_id)
-
     def configure(self, link: JointLink) -> None:
-        jc = link.cfg
-        od = link.node.object_dictionary
-        for sub, what in ((1, "vendor"), (2, "product code")):
-            expected = od[0x1018][sub].default
-            got = self.read(link, 0x1018, sub)
-            if expected is not None and got != expected:
-                raise MasterError(f"{self._who(link)}: identity {what} 0x{got:08X}, "
-                                  f"EDS {jc.eds.name} says 0x{expected:08X}")
-        for pdo in link.layout.all():
-            self._map_pdo(link, pdo)
-        self.write(link, 0x1017, 0, self.cfg.node_heartbeat_ms)
-        if self.cfg.drive_timeout_ms:
-            self.write(link, 0x1016, 1,
-                       (self.cfg.master_node_id << 16) | self.cfg.drive_timeout_ms)
-        self.write(link, 0x1006, 0, self.cfg.sync_period_us)
-        if link.caps.has(0x60C2, 1) and link.caps.has(0x60C2, 2):
-            value, exponent = interpolation_period(self.cfg.sync_period_us)
-            self.write(link, 0x60C2, 1, value)
-            self.write(link, 0x60C2, 2, exponent)
-        if link.drive_tracks:
-            l1, l2 = jc.limits
-            w1, w2 = jc.tracks
-            # widen first, so that every intermediate write keeps L1 < W1 < W2 < L2
-            for sub, v in ((1, -1e9), (4, 1e9), (2, w1), (3, w2), (1, l1), (4, l2)):
-                self.write(link, 0x2500, sub, v)
-        for wr in jc.drive.startup_sdo:
-            self.write(link, wr.ref.index, wr.ref.sub, wr.value)
-        link.rated_torque = self.read(link, 0x6076) / 1000.0 if link.caps.has(0x6076) else 1.0
-        link.reset_run_state()
+        """Check the drive's identity and configure it by SDO (``drive_sdo.configure``)."""
+        drive_sdo.configure(link, self.cfg)
 
     def service(self) -> list[JointLink]:
         """Re-configure drives that booted again (call from the program, not a callback).
@@ -491,7 +403,7 @@ class Master:
                     try:
                         self.controlword(lk.cfg.node_id, cw)
                     except can.CanError as exc:
-                        logger.error("%s: cannot send controlword: %s", self._who(lk), exc)
+                        logger.error("%s: cannot send controlword: %s", drive_sdo.who(lk), exc)
 
         def quiet(lk: JointLink) -> bool:
             return not lk.powered or lk.at_standstill() or lk.silent()
@@ -517,10 +429,10 @@ class Master:
         problems = []
         for lk in links:
             if lk.silent() and not lk.disabled_seen():
-                problems.append(f"{self._who(lk)} not answering (last seen "
+                problems.append(f"{drive_sdo.who(lk)} not answering (last seen "
                                 f"{cia402.describe(lk.statusword)})")
             elif not lk.disabled_seen():
-                problems.append(f"{self._who(lk)} still {cia402.describe(lk.statusword)}")
+                problems.append(f"{drive_sdo.who(lk)} still {cia402.describe(lk.statusword)}")
         for p in problems:
             logger.error("%s", p)
         return problems
@@ -546,8 +458,3 @@ class Master:
             self.running = False
             self.closed = True
             self._unlisten()
-
-
-def _abort_text(exc: canopen.SdoAbortedError) -> str:
-    text = str(exc)
-    return text.split(", ", 1)[1] if text.startswith("Code ") and ", " in text else text
