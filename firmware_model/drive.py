@@ -47,8 +47,6 @@ _NO_RAMP = StopRamp.NONE
 _RELEASED, _ENGAGED = BrakeState.RELEASED, BrakeState.ENGAGED
 _FAULT_STATES = (State.FAULT_REACTION_ACTIVE, State.FAULT)
 
-SUPPORTED_MODES = FULL_PROFILE.modes  # the full profile's; a drive takes its profile's
-
 EMCY_FOLLOWING_ERROR = 0x8611
 
 # 0x605D halt option code -> ramp (1 slow down, 2 quick stop, 3 current, 4 voltage limit)

@@ -40,27 +40,26 @@ Getter = Callable[[], Any]
 Action = Callable[[int, Any], None]
 
 
-def _int32(x: float) -> int:
-    """An INTEGER32 actual value: rounded (half to even), saturated, NaN as 0 (every TPDO
-    packs some, so comparisons rather than max/min calls)."""
-    if x != x:
-        return 0
-    if x >= 2147483647.0:
-        return 0x7FFFFFFF
-    if x <= -2147483648.0:
-        return -0x80000000
-    return round(x)
+def _saturating(lo: int, hi: int) -> Callable[[float], int]:
+    """The conversion of an actual value to an integer object of range [lo, hi]: rounded (half
+    to even), saturated, NaN as 0 (every TPDO packs some, so comparisons rather than max/min
+    calls)."""
+    flo, fhi = float(lo), float(hi)
+
+    def convert(x: float) -> int:
+        if x != x:
+            return 0
+        if x >= fhi:
+            return hi
+        if x <= flo:
+            return lo
+        return round(x)
+
+    return convert
 
 
-def _int16(x: float) -> int:
-    """An INTEGER16 actual value, as :func:`_int32`."""
-    if x != x:
-        return 0
-    if x >= 32767.0:
-        return 0x7FFF
-    if x <= -32768.0:
-        return -0x8000
-    return round(x)
+_int32 = _saturating(-0x80000000, 0x7FFFFFFF)  # INTEGER32 (positions, velocities)
+_int16 = _saturating(-0x8000, 0x7FFF)  # INTEGER16 (torque)
 
 
 def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
@@ -221,12 +220,16 @@ def bind(node: ServoNode) -> None:
     """Bind every read and write of the object map to ``node``'s object store."""
     s = node.store
     actions = write_actions(node)
+    by_sub: dict[int, dict[str, Getter]] = {0: getters(node, 0)}  # (only arrays need others)
     used_reads: set[str] = set()
     used_writes = {"pdo", "param"}
     for obj in object_map.objects():
         for sub, entry in obj.entries():
             if entry.read is not None:
-                s.live(obj.index, sub, getters(node, sub)[entry.read])
+                table = by_sub.get(sub)
+                if table is None:
+                    table = by_sub[sub] = getters(node, sub)
+                s.live(obj.index, sub, table[entry.read])
                 used_reads.add(entry.read)
         if obj.write in (None, "pdo"):
             continue  # stored as written; or the PDO engine's (it binds its own)
@@ -235,7 +238,7 @@ def bind(node: ServoNode) -> None:
         else:
             s.on_write(obj.index, actions[obj.write], config=not obj.command)
             used_writes.add(obj.write)
-    stray = (set(getters(node, 0)) - used_reads) | (set(actions) - used_writes)
+    stray = (set(by_sub[0]) - used_reads) | (set(actions) - used_writes)
     if stray:
         raise RuntimeError(f"bindings not in the object map: {sorted(stray)}")
 

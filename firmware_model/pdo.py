@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from canopen.sdo import SdoAbortedError
@@ -225,11 +225,10 @@ class PdoEngine:
             if len(kept) >= self._KEEP:
                 kept.clear()
             t = kept[key] = self._build(comm, mapping, n, is_tx)  # (never sent: a template)
-        return CompiledPdo(number=t.number, cob_id=t.cob_id, valid=t.valid,
-                           trans_type=t.trans_type, inhibit_us=t.inhibit_us,
-                           event_timer_us=t.event_timer_us, entries=list(t.entries),
-                           size=t.size, fmt=t.fmt, getters=list(t.getters),
-                           writers=list(t.writers))
+        # (every field as the template has it, its run-time state at the defaults: a template
+        # is never sent or applied; the lists copied, as a recompilation may not share them)
+        return replace(t, entries=list(t.entries), getters=list(t.getters),
+                       writers=list(t.writers))
 
     def _build(self, comm: int, mapping: int, n: int, is_tx: bool) -> CompiledPdo:
         v = self.store.value

@@ -162,9 +162,8 @@ class JointEstimator:
             self._started = True
         else:
             dt, h = self.dt, self._h
-            n = self._n
-            k0, k1, k2 = self._gains[n] if n < len(self._gains) else self._steady
-            self._n = n + 1
+            k0, k1, k2 = self.gain
+            self._n += 1
             # predict (x = F x), then correct with the position alone (H = [1 0 0])
             x0 = x[0] + dt * x[1] + h * x[2]
             x1 = x[1] + dt * x[2]

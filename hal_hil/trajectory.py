@@ -165,21 +165,10 @@ class Plan:
 
     def at(self, t: float) -> tuple[int, float, float, float]:
         """The segment, and the position, velocity and acceleration the table asks for at
-        time t: Horner's rule in plain floats. (``locate`` written in: this runs per joint and
-        SYNC several times.)"""
+        time t: Horner's rule in plain floats."""
+        k, s = self.locate(t)
         segments = self._segments
-        k = 0
-        for start, end, T, c in segments:  # noqa: B007 - the one found is used below
-            if t < end:
-                s = (t - start) / T
-                if not s > 0.0:
-                    s = 0.0
-                break
-            k += 1
-        else:
-            k = len(segments) - 1
-            start, end, T, c = segments[k]
-            s = 1.0
+        _, _, T, c = segments[k]
         a5, a4, a3, a2, a1, a0 = c
         if s >= 1.0 and k == len(segments) - 1:
             return k, a5 + a4 + a3 + a2 + a1 + a0, 0.0, 0.0

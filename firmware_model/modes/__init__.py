@@ -63,11 +63,6 @@ class OperationMode:
     def switched(self) -> None:
         """The drive switched its mode of operation (called for every mode object)."""
 
-    @property
-    def busy(self) -> bool:
-        """A move of this mode runs that a mode switch would cut short."""
-        return False
-
 
 def position_window(drive: Drive, goal: float, moving: bool, p: float) -> bool:
     """Bit 10 of a position mode: the joint within 0x6067 of ``goal`` and not ``moving`` for

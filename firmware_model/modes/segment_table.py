@@ -71,6 +71,7 @@ class SegmentTable(OperationMode):
 
     @property
     def busy(self) -> bool:
+        """A move is armed or running (a stop, a fault or a mode switch ends it)."""
         return self.follower is not None or self.armed
 
     # ---- commands ---------------------------------------------------------------------------
