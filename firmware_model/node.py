@@ -82,8 +82,7 @@ class ServoNode:
         self._next_hb_us = 0
         self.sync_cob_id = 0x80
         self.sync_period_us = 0  # 0x1006: expected SYNC period, 0 = no SYNC monitoring
-        self._last_sync_us: int | None = None
-        self._sync_lost_reported = False
+        self._last_sync_us: int | None = None  # the last SYNC's time (monitoring from it)
         self._sync_due_us = NEVER  # the first tick at which the SYNC monitor runs out
         self.powered = False
         self.drive = self._new_drive()
@@ -204,7 +203,6 @@ class ServoNode:
         self.pdo.compile()
         self.sync_params()
         self._last_sync_us = self.now_us
-        self._sync_lost_reported = False
         if self.sync_period_us:  # lost once a tick is more than 2 x 0x1006 past this SYNC
             self._sync_due_us = self.now_us + 2 * self.sync_period_us + 1
         if self.nmt.state is _OPERATIONAL:
@@ -254,7 +252,6 @@ class ServoNode:
     def _sync_lost(self) -> None:
         """SYNC monitoring (0x1006 set, a SYNC seen): the set points stopped coming. With the
         power stage enabled that is a fault (EMCY 0xFF10); otherwise a warning."""
-        self._sync_lost_reported = True
         self._sync_due_us = NEVER  # (reported once; the next SYNC re-arms the monitor)
         if self.drive.sm.power_on and not self.drive.faulted:
             self.drive.raise_fault(EMCY_SYNC_LOST)
