@@ -15,6 +15,8 @@ per mode, kept for the drive's life; the drive holds what all modes share.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from firmware_model.brake import COMMANDED_CLOSED, Brake, BrakeState
 from firmware_model.cia402 import (
     BRAKE_RELEASED_STATES,
@@ -105,8 +107,8 @@ class Drive:
             () if SegmentTable.code in self.modes else (self.segments,))
         self.active: OperationMode = self.modes[MODE_NONE]
         self.mode = MODE_NONE
-        self.emcy_hook = None  # set by the node: callable(code) for faults
-        self.fault_reset_hook = None  # set by the node: callable() after transition 15
+        self.emcy_hook: Callable[[int], None] | None = None  # set by the node: EMCY of a fault
+        self.fault_reset_hook: Callable[[], None] | None = None  # the node: after transition 15
         self._n_transitions = len(self.sm.transitions)
         self._last_cw_bit4 = False
         self._brake_out: bool | None = None  # the brake output last written to the port

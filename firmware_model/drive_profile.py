@@ -29,8 +29,8 @@ import canopen
 
 from firmware_model import object_map
 from hal_hil.drives import load_dictionary
+from hal_hil.project import CONFIGS
 
-CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_EDS = CONFIGS / "servo_drive.eds"
 PLAIN_EDS = CONFIGS / "plain_drive.eds"
 

@@ -229,7 +229,7 @@ class ServoNode:
         if now >= self.hb_consumer.next_due_us:
             for _node in self.hb_consumer.expired(now):
                 self._heartbeat_lost()
-        sdo = self.store.sdo
+        sdo = self.store.drive_sdo
         if sdo.busy:
             sdo.check_timeout(now * 1e-6)
         if now >= self._sync_due_us:

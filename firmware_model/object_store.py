@@ -23,7 +23,6 @@ from collections.abc import Callable
 from typing import Any
 
 import canopen
-from canopen import objectdictionary as odmod
 from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError
 
@@ -38,6 +37,7 @@ from firmware_model.sdo_server import (  # (re-exported: the SDO facts the store
     SDO_TIMEOUT_S,
     DriveSdoServer,
 )
+from hal_hil.decode.values import STRUCT_CODES as _DECODER_STRUCT_CODES
 
 logger = logging.getLogger(__name__)
 
@@ -52,12 +52,9 @@ ABORT_STATE = 0x08000022
 Handler = Callable[[int, Any], None]
 Getter = Callable[[], Any]
 
-# struct codes of the fixed-size CiA 301 types, for PDO packing.
-STRUCT_CODES = {
-    odmod.BOOLEAN: "?", odmod.INTEGER8: "b", odmod.UNSIGNED8: "B", odmod.INTEGER16: "h",
-    odmod.UNSIGNED16: "H", odmod.INTEGER32: "i", odmod.UNSIGNED32: "I", odmod.REAL32: "f",
-    odmod.INTEGER64: "q", odmod.UNSIGNED64: "Q", odmod.REAL64: "d",
-}
+# struct codes of the fixed-size CiA 301 types, for PDO packing (one table with the host's
+# decoder); a variable without a data type (None) has none.
+STRUCT_CODES: dict[int | None, str] = {t: c for t, c in _DECODER_STRUCT_CODES.items()}
 
 
 def is_communication_object(index: int) -> bool:
@@ -76,7 +73,9 @@ class ObjectStore(canopen.LocalNode):
         # LocalNode wires its own NmtSlave/heartbeat thread to 0x1017; this node does NMT and
         # heartbeat itself in virtual time, so drop that callback.
         self._write_callbacks.clear()
-        self.sdo = DriveSdoServer(0x600 + node_id, 0x580 + node_id, self, send)
+        # (LocalNode's SdoServer replaced; held typed as well, for what only this server has)
+        self.drive_sdo = DriveSdoServer(0x600 + node_id, 0x580 + node_id, self, send)
+        self.sdo = self.drive_sdo
         self._handlers: dict[int, Handler] = {}  # per object: it gets the sub-index
         self._getters: dict[tuple[int, int], Getter] = {}
         self._config: list[int] = []
@@ -157,7 +156,8 @@ class ObjectStore(canopen.LocalNode):
         getter = self._getters.get((index, subindex))
         return getter() if getter is not None else None
 
-    def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
+    def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes | bytearray
+                  ) -> None:
         self._accept(index, subindex, od, od.decode_raw(bytes(data)))
 
     def _accept(self, index: int, subindex: int, od: ODVariable, value: Any) -> None:
@@ -190,7 +190,7 @@ class ObjectStore(canopen.LocalNode):
     def reset(self, communication_only: bool) -> None:
         """Restore EDS defaults (all objects, or 0x1000-0x1FFF) and the stored parameters; an
         SDO transfer in progress ends with it."""
-        self.sdo.forget()
+        self.drive_sdo.forget()
         if communication_only:
             for index in [i for i in self.data_store if is_communication_object(i)]:
                 del self.data_store[index]

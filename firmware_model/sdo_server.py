@@ -235,7 +235,7 @@ class DriveSdoServer(SdoServer):
             return
         self._send(self.tx_cobid, bytes([0xA1, 0, 0, 0, 0, 0, 0, 0]))
 
-    def send_response(self, response: bytes) -> None:
+    def send_response(self, response: bytes | bytearray) -> None:
         self._last_response = response[0]
         self._send(self.tx_cobid, bytes(response))
 

@@ -41,6 +41,7 @@ from hal_hil.config import ConfigError, load_robot_config
 from hal_hil.language import CompileError, compile_file
 from hal_hil.master import Master, MasterError
 from hal_hil.motion import MotionRuntime, MoveError
+from hal_hil.project import CONFIGS
 from hal_hil.run import folder as run_folder
 from hal_hil.run.recorder import Recorder
 from hal_hil.runtime.code import Code
@@ -49,7 +50,6 @@ from hal_hil.runtime.program import ProgramRuntime
 from hal_hil.socket_buffer import deepen_receive_buffer
 from hal_hil.trajectory import TrajectoryError
 
-CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 EXIT_OK, EXIT_FAILED, EXIT_REFUSED = 0, 1, 2
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 USER_ERRORS = (MasterError, MoveError, TrajectoryError, HostTimeoutError, ProgramError)

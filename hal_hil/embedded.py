@@ -12,8 +12,7 @@ from pathlib import Path
 from hal_hil.clock import VirtualClock
 from hal_hil.config import RobotConfig, load_robot_config
 from hal_hil.master import Master
-
-CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+from hal_hil.project import CONFIGS
 
 
 class EmbeddedRobot:

@@ -126,26 +126,7 @@ def drop_at_drive(node_id: int, p: float) -> Callable[[Case], None]:
     """Each frame to node ``node_id`` lost with probability ``p`` (the rack hands SYNC to its
     drives apart from other frames: a lost SYNC is neither latched nor answered)."""
     def inject(case: Case) -> None:
-        node = case.node(node_id)
-        on_frame, sync_received, sync_pdos = (node.on_frame, node.sync_received,
-                                              node.transmit_sync_pdos)
-        lost, lost_sync = case.loss(p), [False]
-
-        def lossy(can_id: int, data: bytes, is_remote: bool = False) -> None:
-            if not lost():
-                on_frame(can_id, data, is_remote)
-
-        def lossy_sync() -> None:
-            lost_sync[0] = lost()
-            if not lost_sync[0]:
-                sync_received()
-
-        def sync_answer() -> None:
-            if not lost_sync[0]:
-                sync_pdos()
-
-        node.on_frame, node.sync_received, node.transmit_sync_pdos = (
-            lossy, lossy_sync, sync_answer)
+        case.robot.arm.rack.receive_faults[node_id] = case.loss(p)
     return inject
 
 

@@ -91,9 +91,13 @@ class Rack:
         self.plant = MujocoPlant(config.model, specs, obstacles=config.obstacles)
         # ---- per-node CAN controllers (in-process bus; module docstring) ----
         self._deaf: set[int] = set()  # nodes whose controller is bus-off
+        # Frames lost at a node's receiver (fault injection: sim_bridge.fault_campaign): node
+        # id -> a draw, called once per frame that would reach the node, True when it is lost.
+        self.receive_faults: dict[int, Callable[[], bool]] = {}
         self.bus_off_discarded = 0  # frames a node sent while its controller was bus-off
-        self._per_node = isinstance(bus, InProcessBus)
-        if self._per_node:
+        self._per_node = False
+        if isinstance(bus, InProcessBus):
+            self._per_node = True
             bus.use_controllers([jc.node_id for jc in config.joints], self._can_state)
         self.nodes: list[ServoNode] = []
         for i, jc in enumerate(config.joints):
@@ -154,6 +158,11 @@ class Rack:
         if not self._deaf:
             return self.nodes
         return [n for n in self.nodes if n.id not in self._deaf]
+
+    def _receives(self, n: ServoNode) -> bool:
+        """Whether the frame now arriving reaches ``n`` past its receiver's injected faults."""
+        lost = self.receive_faults.get(n.id)
+        return lost is None or not lost()
 
     def _transmit(self, can_id: int, data: bytes, node_id: int | None = None) -> None:
         msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
@@ -221,14 +230,16 @@ class Rack:
         # this one may be the very SYNCs that prove the master alive.
         if self.last_sync_us is None or self.free_running:
             self.poll()
+        faults = self.receive_faults
         if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in [
                 n.sync_cob_id for n in self.nodes]:  # (a list: cheaper than a generator)
             for n in self._hearing():
-                n.on_frame(can_id, data, remote)
+                if not faults or self._receives(n):
+                    n.on_frame(can_id, data, remote)
         else:
             deaf = self._deaf
             for n in self._routing().get(can_id, ()):
-                if not deaf or n.id not in deaf:
+                if (not deaf or n.id not in deaf) and (not faults or self._receives(n)):
                     n.on_frame(can_id, data, remote)
         self._report_states()
 
@@ -367,6 +378,8 @@ class Rack:
         self.last_sync_us = now
         self.syncs += 1
         hearing = self._hearing()
+        if self.receive_faults:  # a SYNC lost at a receiver is neither latched nor answered
+            hearing = [n for n in hearing if self._receives(n)]
         for n in hearing:
             n.sync_received()
         for n in hearing:

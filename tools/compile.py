@@ -1,0 +1,99 @@
+#!/usr/bin/env python3
+"""Compile the drive firmware, the rack and the wire with mypyc, in place, from the same source.
+
+    python tools/compile.py          # build (about a minute); needs mypy and a C compiler
+    python tools/compile.py --clean  # remove every built module and the manifest
+
+The modules are those ``[tool.hal-hil] compiled`` in pyproject.toml lists (globs, relative to the
+project). Each becomes an extension module beside its ``.py`` file, all in one mypyc group whose
+shared library is ``firmware_model/native__mypyc``; ``firmware_model/native.json`` records the
+SHA-256 of every source compiled. At import, ``hal_hil.compiled.guard`` runs the built modules
+only while every source still has its recorded digest; otherwise (or with ``HAL_HIL_PURE=1``)
+the whole group runs from source. Without mypy or a compiler this exits 2 and the project runs
+as plain Python, unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.machinery
+import json
+import os
+import shutil
+import sys
+import tempfile
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from hal_hil.compiled import GROUP_LIBRARY, MANIFEST, source_digest  # noqa: E402
+
+PACKAGES = ("firmware_model", "sim_bridge", "hal_hil")
+
+
+def listed_sources() -> list[str]:
+    globs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["hal-hil"]["compiled"]
+    out: set[str] = set()
+    for pattern in globs:
+        found = sorted(str(p.relative_to(ROOT)) for p in ROOT.glob(pattern))
+        if not found:
+            raise SystemExit(f"compile: {pattern!r} (pyproject [tool.hal-hil] compiled) "
+                             "matches no file")
+        out.update(found)
+    return sorted(out)
+
+
+def clean() -> int:
+    suffixes = tuple(importlib.machinery.EXTENSION_SUFFIXES)
+    removed = 0
+    for pkg in PACKAGES:
+        for p in (ROOT / pkg).rglob("*"):
+            if p.is_file() and p.name.endswith(suffixes):
+                p.unlink()
+                removed += 1
+    MANIFEST.unlink(missing_ok=True)
+    return removed
+
+
+def build(sources: list[str], jobs: int) -> None:
+    try:
+        from mypyc.build import mypycify
+        from setuptools import setup
+    except ImportError as exc:
+        raise SystemExit(f"compile: {exc.name} is not installed (pip install -e '.[compile]'); "
+                         "the project runs as plain Python") from None
+    if shutil.which(os.environ.get("CC", "cc")) is None:
+        raise SystemExit("compile: no C compiler (cc); the project runs as plain Python")
+    digests = {rel: source_digest(ROOT / rel) for rel in sources}  # as compiled, not as after
+    with tempfile.TemporaryDirectory(prefix="hal-hil-mypyc-") as tmp:
+        os.chdir(ROOT)
+        extensions = mypycify(["--follow-imports=silent", "--ignore-missing-imports", *sources],
+                              group_name=f"firmware_model.{GROUP_LIBRARY.split('__')[0]}",
+                              opt_level="3")
+        setup(name="hal-hil-compiled", ext_modules=extensions,
+              script_args=["-q", "build_ext", "--inplace", f"-j{jobs}", "--build-temp", tmp])
+    MANIFEST.write_text(json.dumps({"compiler": "mypyc", "sources": digests}, indent=1) + "\n")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clean", action="store_true", help="remove built modules and the manifest")
+    ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
+    args = ap.parse_args()
+    removed = clean()
+    if args.clean:
+        print(f"compile: removed {removed} built modules")
+        return
+    try:
+        sources = listed_sources()
+        build(sources, args.jobs)
+    except SystemExit as exc:  # (mypyc exits 1 after printing its type errors)
+        print(exc.code if isinstance(exc.code, str) else
+              "compile: failed (above); the project runs as plain Python", file=sys.stderr)
+        raise SystemExit(2) from None
+    print(f"compile: {len(sources)} modules built ({MANIFEST.relative_to(ROOT)})")
+
+
+if __name__ == "__main__":
+    main()
