@@ -97,19 +97,35 @@ class Split:
         return dict(self.s)
 
 
+class _Timed:
+    """Stands in for ``obj`` where it is held: the ``names`` methods charge their time to
+    ``category``, every other attribute is the object's own. (A compiled class's methods
+    cannot be replaced on its instances; the attribute that holds the object can.)"""
+
+    def __init__(self, obj: Any, split: Split, category: str, names: tuple[str, ...]) -> None:
+        self._obj = obj
+        for name in names:
+            setattr(self, name, split.wrap(category, getattr(obj, name)))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._obj, name)
+
+
 def instrument(embedded: Any, split: Split) -> None:
-    """Wrap the rack's, the wire's, the log's and the host's entry points (instance
-    attributes: nothing of sim_bridge or hal_hil is edited, and every caller goes through
-    them). The wire's loops (``run_until``, ``flush``) count as wire, and what they call back
-    as whose callback it is: the rack's listener and timer, the host's listener and timers
-    (SYNC, heartbeat, the heartbeat watch), the log."""
+    """Wrap the rack's, the wire's, the log's and the host's entry points where they are
+    held (nothing of sim_bridge or hal_hil is edited, and every caller goes through them): the
+    wire's loops and sends (``run_until``, ``flush``, ``submit``, through the wire as the clock
+    and both bus connections hold it) count as wire, and what they call back as whose
+    callback it is: the rack's listener, the host's listener and timers (SYNC, heartbeat, the
+    heartbeat watch), the log. The rack's own timer (its SYNC watchdog, free-run ticks: rare
+    while SYNC-locked) fires inside the wire's loop and counts as wire."""
     arm, clock = embedded.arm, embedded.clock
-    rack, wire = arm.rack, arm.wire
+    wire = arm.wire
     arm.rack_bus._hand = split.wrap("rack", arm.rack_bus._hand)  # every frame the rack gets
-    rack.poll = split.wrap("rack", rack.poll)  # its timer (free-run, look-ahead ticks)
     arm.host_bus._hand = split.wrap("host", arm.host_bus._hand)  # every frame the host gets
-    for name in ("run_until", "flush", "submit", "_deliver_next"):
-        setattr(wire, name, split.wrap("wire", getattr(wire, name)))
+    timed = _Timed(wire, split, "wire", ("run_until", "flush", "submit"))
+    for holder in (clock, arm.host_bus, arm.rack_bus):
+        holder.wire = timed
     wire.monitors[:] = [split.wrap("log", m) for m in wire.monitors]
     call_every = clock.call_every
 

@@ -13,9 +13,6 @@ The bus model asks this for every frame, so the data and the CRC go through prec
 
 from __future__ import annotations
 
-import struct
-from functools import lru_cache
-
 _POLY = 0x4599
 
 
@@ -96,11 +93,9 @@ def _stuff_wide(high: bytes, high_width: int) -> bytes:
 
 _STUFF16 = _stuff_wide(_STUFF8, 8)  # two data bytes
 _STUFF15 = _stuff_wide(_STUFF7, 7)  # the CRC
-_WORDS = [struct.Struct(">" + "H" * (n // 2)).unpack_from for n in range(9)]
 _FIXED_BITS = 15 + 1 + 2 + 7 + 3  # CRC, its delimiter, ACK slot and delimiter, EOF, intermission
 
 
-@lru_cache(maxsize=8192)
 def _header(can_id: int, dlc: int, extended: bool, remote: bool) -> tuple[int, int, int]:
     """(the frame's bits but the stuff bits after its header, CRC after the header, stuffing
     state after it): everything a frame's identifier, DLC and kind fix."""
@@ -116,34 +111,44 @@ def _header(can_id: int, dlc: int, extended: bool, remote: bool) -> tuple[int, i
             _state(run_bit, run))
 
 
+_HEADERS: dict[int, tuple[int, int, int]] = {}  # _header's, by identifier, length and kind
+
+
 def frame_bits(can_id: int, data: bytes | bytearray, extended: bool = False,
                remote: bool = False) -> int:
     """Bits a frame occupies on the bus, including stuffing and the 3-bit interframe space.
 
     The bus asks this once per frame it carries, so the data go two bytes at a time (one CRC
-    and one stuffing look-up each; an odd last byte on its own) and the CRC's stuffing is one
-    look-up."""
-    k = len(data)
-    n, crc, s = _header(can_id, k, extended, remote)
+    and one stuffing look-up each; an odd last byte on its own), the CRC's stuffing is one
+    look-up, and what the identifier, length and kind fix is computed once per such frame.
+    Written for the compiled build (typed indexing of the payload's bytes, no calls)."""
+    payload = bytes(data)
+    k = len(payload)
+    key = can_id << 7 | k << 2 | extended << 1 | remote
+    fixed = _HEADERS.get(key)
+    if fixed is None:
+        if len(_HEADERS) >= 8192:  # (a fuzzer's identifiers: bounded)
+            _HEADERS.clear()
+        fixed = _HEADERS[key] = _header(can_id, k, extended, remote)
+    n, crc, s = fixed
     if not remote and k:
-        crc16, stuff16 = _CRC16, _STUFF16
-        for c in _WORDS[k](data) if k <= 8 else _words(data):
+        crc16: list[int] = _CRC16
+        stuff16: bytes = _STUFF16
+        i = 0
+        while i + 1 < k:
+            c = payload[i] << 8 | payload[i + 1]
             crc = crc16[(crc << 1) ^ c]
             e = stuff16[s << 16 | c]
             n += e >> 3
             s = e & 7
+            i += 2
         if k & 1:
-            byte = data[-1]
+            byte = payload[k - 1]
             crc = ((crc << 8) & 0x7FFF) ^ _CRC_TABLE[((crc >> 7) ^ byte) & 0xFF]
             e = _STUFF8[s << 8 | byte]
             n += e >> 3
             s = e & 7
     return n + (_STUFF15[s << 15 | crc] >> 3)
-
-
-def _words(data: bytes | bytearray) -> tuple[int, ...]:
-    """Big-endian 16-bit words of ``data`` (a longer payload than classic CAN's 8 bytes)."""
-    return struct.unpack_from(">" + "H" * (len(data) // 2), data)
 
 
 def frame_bits_reference(can_id: int, data: bytes, extended: bool = False,

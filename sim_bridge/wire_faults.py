@@ -49,6 +49,8 @@ import can
 
 from sim_bridge import can_errors as ce
 from sim_bridge.wire_queue import Pending as _Pending
+from sim_bridge.wire_queue import PendingFrames
+from sim_bridge.wire_timers import VirtualTimers
 
 if TYPE_CHECKING:
     from sim_bridge.inproc_bus import InProcessBus
@@ -124,9 +126,35 @@ class CanController(ce.FaultConfinement):
 
 
 
-class ErrorStates:
-    """The error-state half of :class:`sim_bridge.inproc_bus.VirtualCanChannel` (a mixin: it
-    works on the channel's own wire state)."""
+Hit = tuple[FaultRule, int]  # an error rule that hits a frame, ns the errored frame holds the wire
+Arbitration = tuple[_Pending, int, int, Hit | None]  # winner, start ns, end ns, its hit
+
+
+class ErrorStates(VirtualTimers):
+    """The error-state half of :class:`sim_bridge.wire.VirtualCanChannel` (its base: it works
+    on the wire state the channel sets up, declared here)."""
+
+    name: str
+    bitrate: int
+    buses: list[InProcessBus]
+    monitors: list[Callable[[can.Message], None]]
+    faults: list[FaultRule]
+    _pending: PendingFrames
+    _bus_free_ns: int
+    _busy_ns: int
+    _run_ns: int
+    _delivering: bool
+    _next: Arbitration | None
+    _controllers: list[CanController]
+    _dirty: dict[CanController, None]
+    _bus_off: dict[CanController, None]
+    _suspended: dict[CanController, None]
+    _deaf: set[InProcessBus]
+    frames_errored: int
+    frames_aborted: int
+
+    def _arbitrate(self) -> Arbitration:
+        raise NotImplementedError  # the channel's
 
     def _arbitrate_suspended(self, free: int) -> tuple[_Pending, int]:
         """Arbitration while error-passive transmitters sit out their suspend transmission
@@ -143,7 +171,7 @@ class ErrorStates:
         return min((p for p in self._pending if ready(p) <= start),
                    key=lambda p: (p[1], p[2])), start
 
-    def _hit(self, p: _Pending, start: int, end: int) -> tuple[FaultRule, int] | None:
+    def _hit(self, p: _Pending, start: int, end: int) -> Hit | None:
         """The "error" rule that hits this transmission, and how long the errored frame
         holds the wire (ns)."""
         for rule in self.faults:

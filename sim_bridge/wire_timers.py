@@ -1,6 +1,6 @@
 """Timers in an in-process wire's virtual time (``call_at``, ``call_every``).
 
-``VirtualCanChannel`` (``inproc_bus.py``) runs these and its frames in one time order; this is
+``VirtualCanChannel`` (``wire.py``) runs these and its frames in one time order; this is
 the timer half, kept apart so that each module has one job. A timer is ``(t_ns, seq, fn)`` on a
 heap: equal times fire in the order they were set (``seq``, a counter the channel also numbers
 its frames with). A periodic timer is one object that sets itself again before it calls its
