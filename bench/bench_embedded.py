@@ -157,7 +157,6 @@ def _leave_out_rack(embedded: Any, profiler: Any) -> None:
         return call
 
     arm.rack_bus._hand = off(arm.rack_bus._hand)
-    arm.rack.poll = off(arm.rack.poll)
 
 
 def _on_booted(note: Callable[[Any], None]) -> None:

@@ -78,6 +78,10 @@ class JointDriver(Protocol):
 
     def stop(self) -> None: ...
 
+    @property
+    def running(self) -> bool:
+        """The move is under way (its RUNNING bit)."""
+
     def progress(self) -> str:
         """For error messages: where the joint is against what it awaits."""
 

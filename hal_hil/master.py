@@ -82,7 +82,9 @@ class Master:
         # every frame the master sends and receives, in order (a run's candump log on a real
         # bus, where the master's socket does not see its own frames come back)
         self.taps: list[Callable[[can.Message], None]] = []
-        self.bus = _Tapped(bus, self.taps)
+        # (the bus as canopen and the clock use one, tapped: typed as what it stands in for)
+        tapped: Any = _Tapped(bus, self.taps)
+        self.bus = tapped
         self.clock = clock
         self.net = canopen.Network(self.bus)
         listener = canopen.network.MessageListener(self.net)

@@ -23,11 +23,19 @@ class TrajectoryError(ValueError):
     """A move that cannot be built or would break a limit; the message names what and where."""
 
 
+Quintic = tuple[float, float, float, float, float, float]  # a5..a0
+
+
+def _quintic(c: Sequence[float]) -> Quintic:
+    """Six coefficients as plain floats (from a numpy row)."""
+    return float(c[0]), float(c[1]), float(c[2]), float(c[3]), float(c[4]), float(c[5])
+
+
 @dataclass(frozen=True)
 class LocationSegment:
     """One joint, one segment: p(s) = a5 s^5 + ... + a0, s in [0, 1] over ``duration_ms``."""
 
-    coefficients: tuple[float, float, float, float, float, float]  # a5..a0
+    coefficients: Quintic  # a5..a0
     duration_ms: int
     then_tag: int = 0
 
@@ -130,8 +138,8 @@ def location_tables(go: GoTable) -> list[list[LocationSegment]]:
     for j in range(m):
         pts = [go.start[j], *(v.positions[j] for v in go.vias)]
         coef = quintic_spline(pts, durations)
-        tables.append([LocationSegment(tuple(float(c) for c in coef[i]), v.duration_ms,
-                                       v.then_tag) for i, v in enumerate(go.vias)])
+        tables.append([LocationSegment(_quintic(coef[i]), v.duration_ms, v.then_tag)
+                       for i, v in enumerate(go.vias)])
     return tables
 
 
