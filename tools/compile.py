@@ -1,16 +1,18 @@
 #!/usr/bin/env python3
 """Compile the drive firmware, the rack and the wire with mypyc, in place, from the same source.
 
-    python tools/compile.py          # build (about a minute); needs mypy and a C compiler
-    python tools/compile.py --clean  # remove every built module and the manifest
+    python tools/compile.py                # build (about a minute); needs mypy and a C compiler
+    python tools/compile.py --if-possible  # the same, but without mypy or a compiler: exit 0
+    python tools/compile.py --clean        # remove every built module and the manifest
 
 The modules are those ``[tool.hal-hil] compiled`` in pyproject.toml lists (globs, relative to the
 project). Each becomes an extension module beside its ``.py`` file, all in one mypyc group whose
 shared library is ``firmware_model/native__mypyc``; ``firmware_model/native.json`` records the
 SHA-256 of every source compiled. At import, ``hal_hil.compiled.guard`` runs the built modules
 only while every source still has its recorded digest; otherwise (or with ``HAL_HIL_PURE=1``)
-the whole group runs from source. Without mypy or a compiler this exits 2 and the project runs
-as plain Python, unchanged.
+the whole group runs from source. Without mypy or a compiler this exits 2 (0 with
+``--if-possible``) and the project runs as plain Python, unchanged; a failed build exits 2 and
+leaves no built module behind.
 """
 
 from __future__ import annotations
@@ -32,13 +34,17 @@ from hal_hil.compiled import GROUP_LIBRARY, MANIFEST, source_digest  # noqa: E40
 PACKAGES = ("firmware_model", "sim_bridge", "hal_hil")
 
 
+class _UnavailableError(Exception):
+    """No mypyc or no C compiler here: the project runs as plain Python."""
+
+
 def listed_sources() -> list[str]:
     globs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["hal-hil"]["compiled"]
     out: set[str] = set()
     for pattern in globs:
         found = sorted(str(p.relative_to(ROOT)) for p in ROOT.glob(pattern))
         if not found:
-            raise SystemExit(f"compile: {pattern!r} (pyproject [tool.hal-hil] compiled) "
+            raise ValueError(f"compile: {pattern!r} (pyproject [tool.hal-hil] compiled) "
                              "matches no file")
         out.update(found)
     return sorted(out)
@@ -61,10 +67,11 @@ def build(sources: list[str], jobs: int) -> None:
         from mypyc.build import mypycify
         from setuptools import setup
     except ImportError as exc:
-        raise SystemExit(f"compile: {exc.name} is not installed (pip install -e '.[compile]'); "
-                         "the project runs as plain Python") from None
+        raise _UnavailableError(f"compile: {exc.name} is not installed (pip install -e "
+                                "'.[compile]'); the project runs as plain Python") from None
     if shutil.which(os.environ.get("CC", "cc")) is None:
-        raise SystemExit("compile: no C compiler (cc); the project runs as plain Python")
+        raise _UnavailableError("compile: no C compiler (cc); the project runs as plain "
+                                "Python")
     digests = {rel: source_digest(ROOT / rel) for rel in sources}  # as compiled, not as after
     with tempfile.TemporaryDirectory(prefix="hal-hil-mypyc-") as tmp:
         os.chdir(ROOT)
@@ -79,6 +86,8 @@ def build(sources: list[str], jobs: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clean", action="store_true", help="remove built modules and the manifest")
+    ap.add_argument("--if-possible", action="store_true",
+                    help="without mypy or a C compiler, say so and exit 0 (plain Python)")
     ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
     removed = clean()
@@ -87,10 +96,17 @@ def main() -> None:
         return
     try:
         sources = listed_sources()
+    except ValueError as exc:
+        print(exc, file=sys.stderr)
+        raise SystemExit(2) from None
+    try:
         build(sources, args.jobs)
-    except SystemExit as exc:  # (mypyc exits 1 after printing its type errors)
-        print(exc.code if isinstance(exc.code, str) else
-              "compile: failed (above); the project runs as plain Python", file=sys.stderr)
+    except _UnavailableError as exc:
+        print(exc, file=sys.stderr)
+        raise SystemExit(0 if args.if_possible else 2) from None
+    except SystemExit:  # (mypyc exits 1 after printing its type errors)
+        clean()
+        print("compile: failed (above); the project runs as plain Python", file=sys.stderr)
         raise SystemExit(2) from None
     print(f"compile: {len(sources)} modules built ({MANIFEST.relative_to(ROOT)})")
 
