@@ -27,13 +27,15 @@ is left out. It reports:
 
 ``--against DIR`` runs the same cases, interleaved in the same invocation, with the ``hal_hil``
 package of DIR first on the path (e.g. ``git archive HEAD hal_hil configs | tar -x -C DIR``:
-the host as it was, with this tree's rack), and reports both and their ratios.
+the host as it was, with this tree's rack), and reports both and their ratios. ``--pure-too``
+does the same with this checkout run as plain Python (HAL_HIL_PURE=1) as "before": the compiled
+build's speed-up (``build`` names which ran on each side).
 ``--tree DIR`` measures DIR's packages instead of this checkout's (a tree with a fixed rack while
 the rack's code changes under one's feet). ``--cprofile`` prints the program run's top
 functions instead; ``--pyspy FILE`` records the run
 under py-spy and sums its samples per function (``bench/profile_rack.py``'s summary).
 
-Run:  python bench/bench_embedded.py [--program P] [--repeat 3] [--against DIR]
+Run:  python bench/bench_embedded.py [--program P] [--repeat 3] [--against DIR | --pure-too]
       python bench/bench_embedded.py --cprofile | --pyspy host.speedscope.json
 """
 
@@ -61,6 +63,7 @@ PROGRAM = ROOT / "configs" / "programs" / "via_then.al"
 ROBOT = ROOT / "configs" / "robot.yaml"
 RACK = ROOT / "configs" / "stanford_arm.yaml"
 CATEGORIES = ("host", "rack", "wire", "log")
+PURE_ENV = "HAL_HIL_PURE"  # (hal_hil.compiled's; a tree measured --against may predate it)
 
 
 class Split:
@@ -230,6 +233,7 @@ def run_case(program: Path = PROGRAM, robot: Path = ROBOT, rack: Path = RACK,
     syncs = k_end - k_boot
     prog_wall, prog_virtual = t_end - t_boot, v_end - v_boot
     res: dict[str, Any] = {
+        "build": _build(),
         "exit_status": rc,
         "joints": len(cfg.joints),
         "sync_period_ms": cfg.sync_period_us / 1000,
@@ -252,6 +256,15 @@ def run_case(program: Path = PROGRAM, robot: Path = ROBOT, rack: Path = RACK,
     return res
 
 
+def _build() -> str:
+    """Which build of the measured tree runs (a tree from before the compiled build: plain)."""
+    try:
+        from hal_hil.compiled import guard
+    except ImportError:
+        return "plain Python"
+    return "compiled (mypyc)" if guard().compiled else "plain Python"
+
+
 def _program_run_for(run: Callable[..., int], master: Any, code: Any) -> int:
     """``hal_hil.cli.run`` (boot, SYNC, the program). Named so that py-spy's samples inside
     it are the ones ``bench/profile_rack.py``'s ``speedscope_summary`` adds up."""
@@ -264,10 +277,11 @@ def _child(args: argparse.Namespace) -> None:
                                  for k, v in case.items()})))
 
 
-def spawn(case: dict[str, Any], tree: Path | None = None) -> dict[str, Any]:
+def spawn(case: dict[str, Any], tree: Path | None = None,
+          extra_env: dict[str, str] | None = None) -> dict[str, Any]:
     """``run_case(**case)`` in a fresh process (its own peak memory, no warm caches), with
-    ``tree``'s hal_hil first on the path when given."""
-    env = dict(os.environ)
+    ``tree``'s hal_hil first on the path when given, and ``extra_env`` set."""
+    env = {**os.environ, **(extra_env or {})}
     if tree is not None:
         env["HAL_HIL_TREE"] = str(tree)
     proc = subprocess.run([sys.executable, __file__, "--child", json.dumps(case)],
@@ -290,6 +304,7 @@ def summarise(runs: list[dict[str, Any]], split: dict[str, Any]) -> dict[str, An
 
     first = runs[0]
     return {
+        "build": first["build"],
         "runs": len(runs),
         "exit_status": sorted({r["exit_status"] for r in runs}),
         "joints": first["joints"], "sync_period_ms": first["sync_period_ms"],
@@ -323,6 +338,8 @@ def main() -> None:
     ap.add_argument("--tree", type=Path, metavar="DIR",
                     help="measure DIR's packages (hal_hil, and sim_bridge and firmware_model "
                          "where DIR has them) instead of this checkout's")
+    ap.add_argument("--pure-too", action="store_true",
+                    help="also run this checkout as plain Python (HAL_HIL_PURE=1), interleaved")
     ap.add_argument("--cprofile", action="store_true")
     ap.add_argument("--pyspy", type=Path, metavar="FILE")
     ap.add_argument("--top", type=int, default=25)
@@ -341,16 +358,21 @@ def main() -> None:
     if args.cprofile or args.pyspy:
         profile(case, args)
         return
-    trees: dict[str, Path | None] = {"after": None}
+    sides: dict[str, tuple[Path | None, dict[str, str]]] = {"after": (None, {})}
     if args.against is not None:
-        trees = {"before": args.against.resolve(), "after": None}
-    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in trees}
+        sides = {"before": (args.against.resolve(), {}), "after": (None, {})}
+    elif args.pure_too:  # "before" is this checkout as plain Python
+        sides = {"before": (None, {PURE_ENV: "1"}), "after": (None, {})}
+    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in sides}
     for _ in range(args.repeat):
-        for name, tree in trees.items():
-            runs[name].append(spawn(case, tree))
-    result = {name: summarise(runs[name], spawn({**case, "split": True}, tree))
-              for name, tree in trees.items()}
-    if args.against is not None:
+        for name, (tree, env) in sides.items():
+            runs[name].append(spawn(case, tree, env))
+    result: dict[str, Any] = {
+        name: summarise(runs[name], spawn({**case, "split": True}, tree, env))
+        for name, (tree, env) in sides.items()}
+    if args.pure_too and args.against is None:
+        result["before_is"] = "this checkout as plain Python (HAL_HIL_PURE=1)"
+    if "before" in result:
         b, a = result["before"], result["after"]
         result["after_over_before"] = {
             k: round(a[k] / b[k], 3) for k in (

@@ -10,7 +10,11 @@ the bus load the in-process bus measured, and frames per SYNC; in the same run i
 bare ``mj_step`` rate of the same model (as a real-time factor), so the rack's overhead over the
 physics is a ratio of two numbers taken side by side. Peak memory is the process's max RSS.
 
-Run:  python bench/bench_rack.py [--seconds 5] [--repeat 3]
+The build (compiled by tools/compile.py, or plain Python) is the one this checkout runs and is
+named in the output; ``--pure-too`` also runs each repeat as plain Python in a child process
+(HAL_HIL_PURE=1), interleaved, and reports the compiled build's speed-up per case.
+
+Run:  python bench/bench_rack.py [--seconds 5] [--repeat 3] [--pure-too]
 """
 
 from __future__ import annotations
@@ -19,15 +23,19 @@ import argparse
 import itertools
 import json
 import math
+import os
 import resource
 import statistics
 import struct
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import can
 import mujoco
 
+from hal_hil.compiled import PURE_ENV, guard
 from sim_bridge.config import load_rack_config
 from sim_bridge.inproc_bus import remove_channel
 from sim_bridge.rack import Rack
@@ -143,27 +151,48 @@ def bare_mj_step(seconds: float) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
+CASES = ((10_000, False), (1_000, False), (1_000, True))
+
+
+def _pure_repeat(seconds: float) -> dict:
+    """One repeat of every case as plain Python: this script in a child with HAL_HIL_PURE=1."""
+    proc = subprocess.run([sys.executable, __file__, "--seconds", str(seconds), "--repeat", "1"],
+                          env={**os.environ, PURE_ENV: "1"}, capture_output=True, text=True,
+                          check=True)
+    return json.loads(proc.stdout)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per case")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--pure-too", action="store_true",
+                    help="each repeat also runs every case as plain Python (HAL_HIL_PURE=1, a "
+                         "child process), interleaved: reports the compiled build's speed-up")
     args = ap.parse_args()
-    cases = {}
-    bare = []
+    cases: dict[tuple[int, bool], list[dict]] = {}
+    bare, pure = [], []
     for _ in range(args.repeat):
         bare.append(bare_mj_step(args.seconds))
-        for sync_us, fitted in ((10_000, False), (1_000, False), (1_000, True)):
+        for sync_us, fitted in CASES:
             cases.setdefault((sync_us, fitted), []).append(
                 run_case(sync_us, args.seconds, fitted))
+        if args.pure_too:
+            pure.append(_pure_repeat(args.seconds))
     bare_rtf = statistics.median(bare)
     out = {"benchmark": "rack in virtual time, 6 joints, 1 kHz servo and physics",
+           "build": "compiled (mypyc)" if guard().compiled else "plain Python",
            "repeat": args.repeat, "simulated_s_per_case": args.seconds,
            "bare_mj_step_real_time_factor": round(bare_rtf, 1), "cases": []}
-    for runs in cases.values():
+    for i, runs in enumerate(cases.values()):
         rtf = statistics.median(r["real_time_factor"] for r in runs)
         best = dict(runs[0])
         best["real_time_factor"] = rtf
         best["overhead_vs_bare_physics"] = round(bare_rtf / rtf, 2)
+        if pure:
+            pure_rtf = statistics.median(p["cases"][i]["real_time_factor"] for p in pure)
+            best["plain_python_real_time_factor"] = pure_rtf
+            best["speed_up_over_plain_python"] = round(rtf / pure_rtf, 2)
         out["cases"].append(best)
     out["peak_rss_mib"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     print(json.dumps(out, indent=2))
