@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum, IntEnum
+from typing import Final
 
 
 class State(IntEnum):
@@ -61,7 +62,7 @@ STATE_MASKS: dict[State, tuple[int, int]] = {
 BRAKE_RELEASED_STATES = frozenset(
     {State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE})
 POWER_ON_STATES = frozenset({State.SWITCHED_ON, *BRAKE_RELEASED_STATES})
-_FAULT_REACTION_ACTIVE = State.FAULT_REACTION_ACTIVE  # (an Enum attribute look-up is slow)
+_FAULT_REACTION_ACTIVE: Final = State.FAULT_REACTION_ACTIVE  # (an Enum attribute look-up is slow)
 # statusword bit 5 (quick stop) reads 0 in these (CiA 402: it is active low)
 _QUICK_STOP_BIT_CLEAR = frozenset({State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE,
                                    State.FAULT, State.NOT_READY_TO_SWITCH_ON,
@@ -90,12 +91,12 @@ class Command(Enum):
     FAULT_RESET = "fault reset"
 
 
-CW_SWITCH_ON = 0x0001
-CW_ENABLE_VOLTAGE = 0x0002
-CW_QUICK_STOP = 0x0004  # active low
-CW_ENABLE_OPERATION = 0x0008
-CW_FAULT_RESET = 0x0080
-CW_HALT = 0x0100
+CW_SWITCH_ON: Final = 0x0001
+CW_ENABLE_VOLTAGE: Final = 0x0002
+CW_QUICK_STOP: Final = 0x0004  # active low
+CW_ENABLE_OPERATION: Final = 0x0008
+CW_FAULT_RESET: Final = 0x0080
+CW_HALT: Final = 0x0100
 
 
 def decode_command(controlword: int, previous: int) -> Command:

@@ -16,6 +16,7 @@ per mode, kept for the drive's life; the drive holds what all modes share.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Final
 
 from firmware_model.brake import COMMANDED_CLOSED, Brake, BrakeState
 from firmware_model.cia402 import (
@@ -44,12 +45,12 @@ from firmware_model.servo import ServoLaw
 
 # enum members as module constants: an Enum class attribute costs ~0.1 us per look-up, and the
 # servo tick would make several
-_ENABLED = State.OPERATION_ENABLED
-_NO_RAMP = StopRamp.NONE
+_ENABLED: Final = State.OPERATION_ENABLED
+_NO_RAMP: Final = StopRamp.NONE
 _RELEASED, _ENGAGED = BrakeState.RELEASED, BrakeState.ENGAGED
 _FAULT_STATES = (State.FAULT_REACTION_ACTIVE, State.FAULT)
 
-EMCY_FOLLOWING_ERROR = 0x8611
+EMCY_FOLLOWING_ERROR: Final = 0x8611
 
 # 0x605D halt option code -> ramp (1 slow down, 2 quick stop, 3 current, 4 voltage limit)
 HALT_RAMPS = {1: StopRamp.SLOW_DOWN, 2: StopRamp.QUICK_STOP, 3: StopRamp.CURRENT_LIMIT,

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Final
 
 import canopen
 
@@ -34,10 +35,10 @@ from hal_hil.project import CONFIGS
 DEFAULT_EDS = CONFIGS / "servo_drive.eds"
 PLAIN_EDS = CONFIGS / "plain_drive.eds"
 
-MODE_NONE = 0
-MODE_PROFILE_POSITION = 1
-MODE_CSP = 8
-MODE_CST = 10
+MODE_NONE: Final = 0
+MODE_PROFILE_POSITION: Final = 1
+MODE_CSP: Final = 8
+MODE_CST: Final = 10
 MODE_SEGMENT_TABLE = -1
 
 

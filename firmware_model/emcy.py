@@ -11,16 +11,17 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
+from typing import Final
 
-ERR_GENERIC = 0x01
-ERR_CURRENT = 0x02
-ERR_VOLTAGE = 0x04
-ERR_TEMPERATURE = 0x08
-ERR_COMMUNICATION = 0x10
-ERR_DEVICE_PROFILE = 0x20
-ERR_MANUFACTURER = 0x80
+ERR_GENERIC: Final = 0x01
+ERR_CURRENT: Final = 0x02
+ERR_VOLTAGE: Final = 0x04
+ERR_TEMPERATURE: Final = 0x08
+ERR_COMMUNICATION: Final = 0x10
+ERR_DEVICE_PROFILE: Final = 0x20
+ERR_MANUFACTURER: Final = 0x80
 
-HISTORY_DEPTH = 8
+HISTORY_DEPTH: Final = 8
 
 
 def register_bits_for(code: int) -> int:

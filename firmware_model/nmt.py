@@ -9,12 +9,13 @@ passes through initialising, sends the boot-up message and lands in pre-operatio
 from __future__ import annotations
 
 from enum import IntEnum
+from typing import Final
 
-NMT_START = 0x01
-NMT_STOP = 0x02
-NMT_PRE_OPERATIONAL = 0x80
-NMT_RESET_NODE = 0x81
-NMT_RESET_COMMUNICATION = 0x82
+NMT_START: Final = 0x01
+NMT_STOP: Final = 0x02
+NMT_PRE_OPERATIONAL: Final = 0x80
+NMT_RESET_NODE: Final = 0x81
+NMT_RESET_COMMUNICATION: Final = 0x82
 
 
 class NmtState(IntEnum):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from can import BusState
 from canopen.sdo import SdoAbortedError
@@ -43,13 +43,13 @@ from firmware_model.port import JointPort
 
 logger = logging.getLogger(__name__)
 
-EMCY_HEARTBEAT = 0x8130
-EMCY_SYNC_LENGTH = 0x8240
-EMCY_SYNC_LOST = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (monitoring on)
-EMCY_CAN_PASSIVE = 0x8120  # CAN controller in error passive (CiA 301)
-EMCY_BUS_OFF_RECOVERED = 0x8140  # recovered from bus-off (CiA 301); also the bus-off fault
+EMCY_HEARTBEAT: Final = 0x8130
+EMCY_SYNC_LENGTH: Final = 0x8240
+EMCY_SYNC_LOST: Final = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (monitoring on)
+EMCY_CAN_PASSIVE: Final = 0x8120  # CAN controller in error passive (CiA 301)
+EMCY_BUS_OFF_RECOVERED: Final = 0x8140  # recovered from bus-off (CiA 301); also the bus-off fault
 
-_OPERATIONAL = NmtState.OPERATIONAL  # (per frame: an Enum attribute look-up is slow)
+_OPERATIONAL: Final = NmtState.OPERATIONAL  # (per frame: an Enum attribute look-up is slow)
 
 Transmit = Callable[[int, bytes], None]
 
@@ -86,6 +86,7 @@ class ServoNode:
         self._sync_due_us = NEVER  # the first tick at which the SYNC monitor runs out
         self.powered = False
         self.drive = self._new_drive()
+        self.can_state = BusState.ACTIVE  # its CAN controller's error state (the bus reports)
         self.params_dirty = True
         node_objects.bind(self)
         # The drive's commissioning: parameters written in order through the normal checks,
@@ -271,8 +272,6 @@ class ServoNode:
             self.emcy.clear(self.now_us)
 
     # ---- CAN controller error state (ISO 11898-1, reported by the bus) --- issue 10 ---------
-    can_state = BusState.ACTIVE
-
     def can_state_changed(self, state: BusState) -> None:
         """The node's CAN controller changed error state (python-can's BusState: ACTIVE, PASSIVE,
         ERROR = bus-off); whoever runs the controller calls this (the rack, for the bus model).

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Final
 
 import canopen
 from canopen.objectdictionary import ODVariable
@@ -41,13 +41,13 @@ from hal_hil.decode.values import STRUCT_CODES as _DECODER_STRUCT_CODES
 
 logger = logging.getLogger(__name__)
 
-ABORT_WRITE_READ_ONLY = 0x06010002
-ABORT_SUBINDEX = 0x06090011
-ABORT_VALUE_TOO_HIGH = 0x06090031
-ABORT_VALUE_TOO_LOW = 0x06090032
-ABORT_INVALID_VALUE = 0x06090030
-ABORT_MAX_LESS_MIN = 0x06090036
-ABORT_STATE = 0x08000022
+ABORT_WRITE_READ_ONLY: Final = 0x06010002
+ABORT_SUBINDEX: Final = 0x06090011
+ABORT_VALUE_TOO_HIGH: Final = 0x06090031
+ABORT_VALUE_TOO_LOW: Final = 0x06090032
+ABORT_INVALID_VALUE: Final = 0x06090030
+ABORT_MAX_LESS_MIN: Final = 0x06090036
+ABORT_STATE: Final = 0x08000022
 
 Handler = Callable[[int, Any], None]
 Getter = Callable[[], Any]
@@ -182,7 +182,10 @@ class ObjectStore(canopen.LocalNode):
 
         def write(value: Any, raw: bytes) -> None:
             accept(index, subindex, od, value)
-            store.setdefault(index, {})[subindex] = raw
+            entries = store.get(index)
+            if entries is None:
+                entries = store[index] = {}
+            entries[subindex] = raw
 
         return write
 

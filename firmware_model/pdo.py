@@ -22,7 +22,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Final
 
 from canopen.sdo import SdoAbortedError
 
@@ -34,16 +34,16 @@ from firmware_model.object_store import (
     ObjectStore,
 )
 
-PDO_INVALID = 0x80000000  # COB-ID bit 30 (no RTR) is accepted and has no effect: no RTR here
-EXTENDED_ID = 0x20000000
-ABORT_NOT_MAPPABLE = 0x06040041
-ABORT_PDO_LENGTH = 0x06040042
-ABORT_PARAM_INCOMPATIBLE = 0x06040043
-ABORT_NOT_IN_OD = 0x06020000
+PDO_INVALID: Final = 0x80000000  # COB-ID bit 30 (no RTR) is accepted and has no effect: no RTR here
+EXTENDED_ID: Final = 0x20000000
+ABORT_NOT_MAPPABLE: Final = 0x06040041
+ABORT_PDO_LENGTH: Final = 0x06040042
+ABORT_PARAM_INCOMPATIBLE: Final = 0x06040043
+ABORT_NOT_IN_OD: Final = 0x06020000
 
-EMCY_PDO_LENGTH = 0x8210
-EMCY_PDO_LENGTH_EXCEEDED = 0x8220
-EMCY_PARAMETER = 0x6320
+EMCY_PDO_LENGTH: Final = 0x8210
+EMCY_PDO_LENGTH_EXCEEDED: Final = 0x8220
+EMCY_PARAMETER: Final = 0x6320
 
 # CiA 301 7.3.5 restricted CAN-IDs: NMT, the low ids, TIME/EMCY area ends, SDO, LSS/NMT-EC.
 RESTRICTED_IDS = (range(0x000, 0x080), range(0x101, 0x181), range(0x581, 0x600),

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import struct
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from canopen.sdo import SdoAbortedError, SdoServer
 from canopen.sdo.base import CrcXmodem
@@ -30,16 +30,16 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger("firmware_model.object_store")  # (the log name it always had)
 
-ABORT_NOT_IN_OD = 0x06020000
-ABORT_COMMAND = 0x05040001
-ABORT_OUT_OF_MEMORY = 0x05040005
-ABORT_CRC = 0x05040004
-ABORT_LENGTH = 0x06070010
-ABORT_TIMED_OUT = 0x05040000
-MAX_TRANSFER = 65536  # largest segmented download the server buffers
+ABORT_NOT_IN_OD: Final = 0x06020000
+ABORT_COMMAND: Final = 0x05040001
+ABORT_OUT_OF_MEMORY: Final = 0x05040005
+ABORT_CRC: Final = 0x05040004
+ABORT_LENGTH: Final = 0x06070010
+ABORT_TIMED_OUT: Final = 0x05040000
+MAX_TRANSFER: Final = 65536  # largest segmented download the server buffers
 # CiA 301 leaves the SDO server's time-out to the device: a transfer with no request for this
 # long is aborted with 0x05040000 (SDO protocol timed out), and the server is free again
-SDO_TIMEOUT_S = 1.0
+SDO_TIMEOUT_S: Final = 1.0
 
 
 # client commands that name an object (index, sub-index in bytes 1-3)

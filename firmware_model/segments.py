@@ -23,14 +23,15 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntFlag
+from typing import Final
 
 LOCATION_RECORD = struct.Struct("<6fIHH")
 INERTIA_RECORD = struct.Struct("<4fIHH")
 
-ABORT_LENGTH_MISMATCH = 0x06070010
-ABORT_LENGTH_TOO_HIGH = 0x06070012
-ABORT_INVALID_VALUE = 0x06090030
-ABORT_VALUE_TOO_LOW = 0x06090032
+ABORT_LENGTH_MISMATCH: Final = 0x06070010
+ABORT_LENGTH_TOO_HIGH: Final = 0x06070012
+ABORT_INVALID_VALUE: Final = 0x06090030
+ABORT_VALUE_TOO_LOW: Final = 0x06090032
 
 
 class TableError(ValueError):

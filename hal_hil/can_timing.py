@@ -13,6 +13,8 @@ The bus model asks this for every frame, so the data and the CRC go through prec
 
 from __future__ import annotations
 
+from typing import Final
+
 _POLY = 0x4599
 
 
@@ -45,7 +47,7 @@ def _stuff_bits(state: tuple[int, int], bits: list[int]) -> tuple[int, tuple[int
 
 
 # CRC-15 one byte at a time: crc' = (crc << 8) ^ T[(crc >> 7) ^ byte]
-_CRC_TABLE: list[int] = []
+_CRC_TABLE: Final[list[int]] = []
 for _i in range(256):
     _crc = _i << 7
     for _ in range(8):
@@ -57,7 +59,7 @@ for _i in range(256):
 # is the XOR of one for the high byte and one for the low byte.
 _CRC_HI = [_crc15_bits(0, _bits(_i << 8, 16)) for _i in range(256)]
 _CRC_LO = [_crc15_bits(0, _bits(_i, 16)) for _i in range(256)]
-_CRC16 = [_h ^ _lo for _h in _CRC_HI for _lo in _CRC_LO]
+_CRC16: Final[list[int]] = [_h ^ _lo for _h in _CRC_HI for _lo in _CRC_LO]
 
 
 # A stuffing state (the last bit, how many equal bits end the stream: 1..4 once a bit is in) is
@@ -79,7 +81,7 @@ def _stuff_table(width: int) -> bytes:
     return bytes(table)
 
 
-_STUFF8 = _stuff_table(8)
+_STUFF8: Final[bytes] = _stuff_table(8)
 _STUFF7 = _stuff_table(7)
 _PLUS = [bytes((e + (k << 3)) & 0xFF for e in range(256)) for k in range(32)]
 
@@ -91,8 +93,8 @@ def _stuff_wide(high: bytes, high_width: int) -> bytes:
                               for s in range(8) for v in range(1 << high_width)))
 
 
-_STUFF16 = _stuff_wide(_STUFF8, 8)  # two data bytes
-_STUFF15 = _stuff_wide(_STUFF7, 7)  # the CRC
+_STUFF16: Final[bytes] = _stuff_wide(_STUFF8, 8)  # two data bytes
+_STUFF15: Final[bytes] = _stuff_wide(_STUFF7, 7)  # the CRC
 _FIXED_BITS = 15 + 1 + 2 + 7 + 3  # CRC, its delimiter, ACK slot and delimiter, EOF, intermission
 
 
@@ -111,7 +113,7 @@ def _header(can_id: int, dlc: int, extended: bool, remote: bool) -> tuple[int, i
             _state(run_bit, run))
 
 
-_HEADERS: dict[int, tuple[int, int, int]] = {}  # _header's, by identifier, length and kind
+_HEADERS: Final[dict[int, tuple[int, int, int]]] = {}  # _header's, by identifier, length and kind
 
 
 def frame_bits(can_id: int, data: bytes | bytearray, extended: bool = False,
@@ -132,8 +134,7 @@ def frame_bits(can_id: int, data: bytes | bytearray, extended: bool = False,
         fixed = _HEADERS[key] = _header(can_id, k, extended, remote)
     n, crc, s = fixed
     if not remote and k:
-        crc16: list[int] = _CRC16
-        stuff16: bytes = _STUFF16
+        crc16, stuff16 = _CRC16, _STUFF16
         i = 0
         while i + 1 < k:
             c = payload[i] << 8 | payload[i + 1]

@@ -25,18 +25,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Final
 
 Matrix = tuple[tuple[float, float, float], tuple[float, float, float],
                tuple[float, float, float]]
 Gain = tuple[float, float, float]
 
 # the gain counts as converged once no component moves by more than this (relative) in a step,
-CONVERGED = 1e-10
+CONVERGED: Final = 1e-10
 # or once it has come within FLOOR and stopped improving for FLOOR_STEPS samples: at a very fine
 # encoder the Joseph form's own rounding keeps the gain jittering (and slowly drifting) at about
 # 1e-9 for good, and the recursion would never settle further
 FLOOR, FLOOR_STEPS = 1e-6, 64
-MAX_SCHEDULE = 8192  # in any case
+MAX_SCHEDULE: Final = 8192  # in any case
 P0: Matrix = ((1e-6, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 100.0))
 
 

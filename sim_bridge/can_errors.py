@@ -36,43 +36,45 @@ reports both in one frame); ``CAN_ERR_CRTL_ACTIVE`` on the way back, and ``CAN_E
 
 from __future__ import annotations
 
+from typing import Final
+
 from can import BusState
 
 # ---- linux/can/error.h ------------------------------------------------------------------------
-CAN_ERR_FLAG = 0x20000000
-CAN_ERR_DLC = 8
-CAN_ERR_CRTL = 0x004  # controller problems / data[1]
-CAN_ERR_PROT = 0x008  # protocol violations / data[2..3]
-CAN_ERR_ACK = 0x020  # received no ACK on transmission
-CAN_ERR_BUSOFF = 0x040
-CAN_ERR_BUSERROR = 0x080
-CAN_ERR_RESTARTED = 0x100
-CAN_ERR_CNT = 0x200  # TX error counter / data[6], RX error counter / data[7]
-CAN_ERR_CRTL_RX_PASSIVE = 0x10
-CAN_ERR_CRTL_TX_PASSIVE = 0x20
-CAN_ERR_CRTL_ACTIVE = 0x40
-CAN_ERR_PROT_BIT = 0x01
-CAN_ERR_PROT_STUFF = 0x04
-CAN_ERR_PROT_TX = 0x80  # error occurred on transmission
-CAN_ERR_PROT_LOC_CRC_SEQ = 0x08
-CAN_ERR_PROT_LOC_ACK = 0x19
+CAN_ERR_FLAG: Final = 0x20000000
+CAN_ERR_DLC: Final = 8
+CAN_ERR_CRTL: Final = 0x004  # controller problems / data[1]
+CAN_ERR_PROT: Final = 0x008  # protocol violations / data[2..3]
+CAN_ERR_ACK: Final = 0x020  # received no ACK on transmission
+CAN_ERR_BUSOFF: Final = 0x040
+CAN_ERR_BUSERROR: Final = 0x080
+CAN_ERR_RESTARTED: Final = 0x100
+CAN_ERR_CNT: Final = 0x200  # TX error counter / data[6], RX error counter / data[7]
+CAN_ERR_CRTL_RX_PASSIVE: Final = 0x10
+CAN_ERR_CRTL_TX_PASSIVE: Final = 0x20
+CAN_ERR_CRTL_ACTIVE: Final = 0x40
+CAN_ERR_PROT_BIT: Final = 0x01
+CAN_ERR_PROT_STUFF: Final = 0x04
+CAN_ERR_PROT_TX: Final = 0x80  # error occurred on transmission
+CAN_ERR_PROT_LOC_CRC_SEQ: Final = 0x08
+CAN_ERR_PROT_LOC_ACK: Final = 0x19
 
 # ---- ISO 11898-1 fault confinement ------------------------------------------------------------
-PASSIVE_ABOVE = 127
-BUS_OFF_ABOVE = 255
-REC_MAX = 255
-REC_AFTER_PASSIVE = 119
-RECOVERY_OCCURRENCES = 128
-RECESSIVE_RUN_BITS = 11
+PASSIVE_ABOVE: Final = 127
+BUS_OFF_ABOVE: Final = 255
+REC_MAX: Final = 255
+REC_AFTER_PASSIVE: Final = 119
+RECOVERY_OCCURRENCES: Final = 128
+RECESSIVE_RUN_BITS: Final = 11
 
 # ---- error frame timing, in bits ----------------------------------------------------------------
 # hal_hil.can_timing.frame_bits counts a frame up to the end of its intermission; its last 13
 # bits are CRC delimiter, ACK slot, ACK delimiter, 7 EOF and 3 intermission bits.
-ERROR_DELIMITER_BITS = 8
-INTERMISSION_BITS = 3
-SUSPEND_TRANSMISSION_BITS = 8  # an error-passive transmitter's wait after its transmission
-CRC_FLAG_BITS = 7  # the transmitter's ACK-error flag, then the receivers' CRC flags a bit later
-FLAG_BITS = 6  # every node's flag at once, superposed
+ERROR_DELIMITER_BITS: Final = 8
+INTERMISSION_BITS: Final = 3
+SUSPEND_TRANSMISSION_BITS: Final = 8  # an error-passive transmitter's wait after its transmission
+CRC_FLAG_BITS: Final = 7  # the transmitter's ACK-error flag, the receivers' CRC flags a bit later
+FLAG_BITS: Final = 6  # every node's flag at once, superposed
 
 
 def state_of(tec: int, rec: int) -> BusState:

@@ -17,13 +17,13 @@ events. To add a mode: subclass
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, Final
 
 if TYPE_CHECKING:
     from firmware_model.drive import Drive
 
-BIT_SETPOINT_ACK = 0x1000  # bit 12: set-point acknowledge (PP), following (CSx), running (-1)
-BIT_FOLLOWING_ERROR = 0x2000  # bit 13: following error (position modes)
+BIT_SETPOINT_ACK: Final = 0x1000  # bit 12: set-point ack (PP), following (CSx), running (-1)
+BIT_FOLLOWING_ERROR: Final = 0x2000  # bit 13: following error (position modes)
 
 
 class OperationMode:

@@ -13,7 +13,7 @@ fault ERROR. Bit 12: RUNNING; bit 10: TERMINATED (or standstill with halt set).
 from __future__ import annotations
 
 from enum import IntFlag
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from firmware_model.cia402 import BRAKE_RELEASED_STATES
 from firmware_model.modes import BIT_FOLLOWING_ERROR, BIT_SETPOINT_ACK, OperationMode
@@ -28,9 +28,9 @@ from firmware_model.segments import (
 if TYPE_CHECKING:
     from firmware_model.drive import Drive
 
-SEG_START = 0x0001
-SEG_STOP = 0x0002
-SEG_CLEAR = 0x0004
+SEG_START: Final = 0x0001
+SEG_STOP: Final = 0x0002
+SEG_CLEAR: Final = 0x0004
 
 
 class JointStatus(IntFlag):
