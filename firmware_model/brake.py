@@ -9,6 +9,7 @@ four phases the brake is in. Object 0x2600:03 shows :attr:`BrakeState` as a numb
 from __future__ import annotations
 
 from enum import IntEnum
+from typing import Final
 
 
 class BrakeState(IntEnum):
@@ -74,5 +75,6 @@ class Brake:
                 self.state = BrakeState.ENGAGED
 
 
-_RELEASED, _ENGAGED = BrakeState.RELEASED, BrakeState.ENGAGED
-COMMANDED_CLOSED = (BrakeState.ENGAGED, BrakeState.ENGAGING)  # the output says "hold"
+_RELEASED: Final = BrakeState.RELEASED
+_ENGAGED: Final = BrakeState.ENGAGED
+COMMANDED_CLOSED: Final = (BrakeState.ENGAGED, BrakeState.ENGAGING)  # the output says "hold"

@@ -35,7 +35,7 @@ class State(IntEnum):
 
 
 # Statusword bits 0..6 for each state (CiA 402 table; bit 4 voltage enabled is added separately).
-STATE_BITS: dict[State, int] = {
+STATE_BITS: Final[dict[State, int]] = {
     State.START: 0x0000,
     State.NOT_READY_TO_SWITCH_ON: 0x0000,
     State.SWITCH_ON_DISABLED: 0x0040,
@@ -48,7 +48,7 @@ STATE_BITS: dict[State, int] = {
 }
 
 # (mask, value) to recognise a state from a statusword, as a master does.
-STATE_MASKS: dict[State, tuple[int, int]] = {
+STATE_MASKS: Final[dict[State, tuple[int, int]]] = {
     State.NOT_READY_TO_SWITCH_ON: (0x4F, 0x00),
     State.SWITCH_ON_DISABLED: (0x4F, 0x40),
     State.READY_TO_SWITCH_ON: (0x6F, 0x21),
@@ -59,12 +59,12 @@ STATE_MASKS: dict[State, tuple[int, int]] = {
     State.FAULT: (0x4F, 0x08),
 }
 
-BRAKE_RELEASED_STATES = frozenset(
+BRAKE_RELEASED_STATES: Final = frozenset(
     {State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE})
-POWER_ON_STATES = frozenset({State.SWITCHED_ON, *BRAKE_RELEASED_STATES})
+POWER_ON_STATES: Final = frozenset({State.SWITCHED_ON, *BRAKE_RELEASED_STATES})
 _FAULT_REACTION_ACTIVE: Final = State.FAULT_REACTION_ACTIVE  # (an Enum attribute look-up is slow)
 # statusword bit 5 (quick stop) reads 0 in these (CiA 402: it is active low)
-_QUICK_STOP_BIT_CLEAR = frozenset({State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE,
+_QUICK_STOP_BIT_CLEAR: Final = frozenset({State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE,
                                    State.FAULT, State.NOT_READY_TO_SWITCH_ON,
                                    State.SWITCH_ON_DISABLED})
 
@@ -134,7 +134,7 @@ class StopRamp(Enum):
     VOLTAGE_LIMIT = "voltage limit"
 
 
-_RAMP_BY_CODE = {0: StopRamp.NONE, 1: StopRamp.SLOW_DOWN, 2: StopRamp.QUICK_STOP,
+_RAMP_BY_CODE: Final = {0: StopRamp.NONE, 1: StopRamp.SLOW_DOWN, 2: StopRamp.QUICK_STOP,
                  3: StopRamp.CURRENT_LIMIT, 4: StopRamp.VOLTAGE_LIMIT}
 
 
@@ -361,7 +361,7 @@ class PowerStateMachine:
 
 
 # The transition table of IEC 61800-7 / CiA 402 as data: number -> (from, to).
-TRANSITIONS: dict[int, tuple[State, State]] = {
+TRANSITIONS: Final[dict[int, tuple[State, State]]] = {
     0: (State.START, State.NOT_READY_TO_SWITCH_ON),
     1: (State.NOT_READY_TO_SWITCH_ON, State.SWITCH_ON_DISABLED),
     2: (State.SWITCH_ON_DISABLED, State.READY_TO_SWITCH_ON),
@@ -393,5 +393,5 @@ def _state_bits(state: State, powered: bool) -> int:
     return bits
 
 
-_STATE_WORD_BITS = {s: _state_bits(s, s in POWER_ON_STATES) for s in State}
-_FRA_BITS = {p: _state_bits(State.FAULT_REACTION_ACTIVE, p) for p in (False, True)}
+_STATE_WORD_BITS: Final = {s: _state_bits(s, s in POWER_ON_STATES) for s in State}
+_FRA_BITS: Final = {p: _state_bits(State.FAULT_REACTION_ACTIVE, p) for p in (False, True)}

@@ -47,13 +47,14 @@ from firmware_model.servo import ServoLaw
 # servo tick would make several
 _ENABLED: Final = State.OPERATION_ENABLED
 _NO_RAMP: Final = StopRamp.NONE
-_RELEASED, _ENGAGED = BrakeState.RELEASED, BrakeState.ENGAGED
-_FAULT_STATES = (State.FAULT_REACTION_ACTIVE, State.FAULT)
+_RELEASED: Final = BrakeState.RELEASED
+_ENGAGED: Final = BrakeState.ENGAGED
+_FAULT_STATES: Final = (State.FAULT_REACTION_ACTIVE, State.FAULT)
 
 EMCY_FOLLOWING_ERROR: Final = 0x8611
 
 # 0x605D halt option code -> ramp (1 slow down, 2 quick stop, 3 current, 4 voltage limit)
-HALT_RAMPS = {1: StopRamp.SLOW_DOWN, 2: StopRamp.QUICK_STOP, 3: StopRamp.CURRENT_LIMIT,
+HALT_RAMPS: Final = {1: StopRamp.SLOW_DOWN, 2: StopRamp.QUICK_STOP, 3: StopRamp.CURRENT_LIMIT,
               4: StopRamp.VOLTAGE_LIMIT}
 
 class Drive:
