@@ -22,6 +22,9 @@ is left out. It reports:
 * ``program_cpu_per_sync_us``: the process's CPU time per SYNC (on a machine shared with other
   work, steadier than wall time; the medians and the best real-time factor are both given);
 * ``max_rss_mib``: the process's peak memory (a fresh process per run);
+* ``bare_mj_step_real_time_factor``: the arm model's bare physics in the same invocation (one
+  simulated second per repeat), and ``program_wall_over_bare_physics``: the program run's cost
+  against it (a figure that moves far less with the machine's load than the real-time factor);
 * ``candump_sha256``: of the run's bus log, so that two trees can be shown to put the same
   frames on the wire.
 
@@ -256,6 +259,21 @@ def run_case(program: Path = PROGRAM, robot: Path = ROBOT, rack: Path = RACK,
     return res
 
 
+def _bare_physics(rack: Path, seconds: float = 1.0) -> float:
+    """Real-time factor of bare ``mj_step`` on the rack's model: what this machine gives now."""
+    import mujoco
+
+    from sim_bridge.config import load_rack_config
+
+    model = mujoco.MjModel.from_xml_path(str(load_rack_config(rack).model))
+    data = mujoco.MjData(model)
+    n = round(seconds / model.opt.timestep)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+    return seconds / (time.perf_counter() - t0)
+
+
 def _build() -> str:
     """Which build of the measured tree runs (a tree from before the compiled build: plain)."""
     try:
@@ -364,12 +382,20 @@ def main() -> None:
     elif args.pure_too:  # "before" is this checkout as plain Python
         sides = {"before": (None, {PURE_ENV: "1"}), "after": (None, {})}
     runs: dict[str, list[dict[str, Any]]] = {k: [] for k in sides}
+    bare: list[float] = []
     for _ in range(args.repeat):
+        bare.append(_bare_physics(Path(case["rack"])))
         for name, (tree, env) in sides.items():
             runs[name].append(spawn(case, tree, env))
     result: dict[str, Any] = {
         name: summarise(runs[name], spawn({**case, "split": True}, tree, env))
         for name, (tree, env) in sides.items()}
+    # the machine's speed in the same invocation: the arm's bare physics, and the run against it
+    bare_rtf = statistics.median(bare)
+    result["bare_mj_step_real_time_factor"] = round(bare_rtf, 1)
+    for name in sides:
+        result[name]["program_wall_over_bare_physics"] = round(
+            bare_rtf / result[name]["program_real_time_factor"], 2)
     if args.pure_too and args.against is None:
         result["before_is"] = "this checkout as plain Python (HAL_HIL_PURE=1)"
     if "before" in result:
