@@ -259,21 +259,6 @@ def run_case(program: Path = PROGRAM, robot: Path = ROBOT, rack: Path = RACK,
     return res
 
 
-def _bare_physics(rack: Path, seconds: float = 1.0) -> float:
-    """Real-time factor of bare ``mj_step`` on the rack's model: what this machine gives now."""
-    import mujoco
-
-    from sim_bridge.config import load_rack_config
-
-    model = mujoco.MjModel.from_xml_path(str(load_rack_config(rack).model))
-    data = mujoco.MjData(model)
-    n = round(seconds / model.opt.timestep)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(model, data)
-    return seconds / (time.perf_counter() - t0)
-
-
 def _build() -> str:
     """Which build of the measured tree runs (a tree from before the compiled build: plain)."""
     try:
@@ -382,9 +367,11 @@ def main() -> None:
     elif args.pure_too:  # "before" is this checkout as plain Python
         sides = {"before": (None, {PURE_ENV: "1"}), "after": (None, {})}
     runs: dict[str, list[dict[str, Any]]] = {k: [] for k in sides}
+    from bench.bench_rack import bare_mj_step
+
     bare: list[float] = []
     for _ in range(args.repeat):
-        bare.append(_bare_physics(Path(case["rack"])))
+        bare.append(bare_mj_step(1.0, Path(case["rack"])))
         for name, (tree, env) in sides.items():
             runs[name].append(spawn(case, tree, env))
     result: dict[str, Any] = {

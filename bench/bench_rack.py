@@ -140,8 +140,9 @@ def run_case(sync_us: int, seconds: float, fitted: bool = False, profiler=None) 
     return out
 
 
-def bare_mj_step(seconds: float) -> float:
-    cfg = load_rack_config(CONFIG)
+def bare_mj_step(seconds: float, rack: Path = CONFIG) -> float:
+    """Real-time factor of bare ``mj_step`` on the rack's model: what this machine gives now."""
+    cfg = load_rack_config(rack)
     model = mujoco.MjModel.from_xml_path(str(cfg.model))
     data = mujoco.MjData(model)
     n = round(seconds / model.opt.timestep)
