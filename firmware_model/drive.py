@@ -86,7 +86,9 @@ class Drive:
         self.demand = Demand(0.0)
         self.set_point = 0.0  # the servo's position set point: demand after limits (0x6062)
         self.hold_position: float | None = None
-        self.halted = False
+        self.halted = False  # the halt in effect: the controlword's bit 8 or a monitor's
+        self._cw_halt = False
+        self.monitor_halt = False  # a tripped hardware on-monitor holds the joint halted
         self.parked = False  # brake closed by the drive itself after a segment move ended
         self.internal_limit = False
         self.following_error = 0.0
@@ -117,7 +119,8 @@ class Drive:
 
     # ---- bus-side inputs ---------------------------------------------------------------------
     def write_controlword(self, cw: int) -> None:
-        self.halted = bool(cw & CW_HALT)
+        self._cw_halt = bool(cw & CW_HALT)
+        self.halted = self._cw_halt or self.monitor_halt
         prev_bit4 = self._last_cw_bit4
         self._last_cw_bit4 = bool(cw & 0x10)
         self.sm.controlword(cw, fault_persists=self.simulated_fault != 0)
@@ -162,6 +165,11 @@ class Drive:
             self.local_command(Command.DISABLE_VOLTAGE)
         elif option == 3:
             self.local_command(Command.QUICK_STOP)
+
+    def hold_by_monitor(self, on: bool) -> None:
+        """A hardware on-monitor with the halt action tripped (``on``) or was disabled."""
+        self.monitor_halt = on
+        self.halted = self._cw_halt or on
 
     def local_command(self, cmd: Command) -> None:
         """A command from the drive itself (a 0x6007 reaction, the rack shutting down)."""

@@ -62,11 +62,12 @@ class EmcyProducer:
         del self.history[HISTORY_DEPTH:]
         self._send(code, info, now_us)
 
-    def warn(self, code: int, now_us: int) -> None:
-        """An error that does not latch: sent and recorded, the register is unchanged."""
+    def warn(self, code: int, now_us: int, info: bytes = b"") -> None:
+        """An error that does not latch: sent (with ``info``, up to 5 manufacturer-specific
+        bytes) and recorded, the register is unchanged."""
         self.history.insert(0, code)
         del self.history[HISTORY_DEPTH:]
-        self._send(code, b"", now_us)
+        self._send(code, info, now_us)
 
     def clear(self, now_us: int) -> None:
         """All errors gone: register cleared, 'error reset / no error' (0x0000) sent."""

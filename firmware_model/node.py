@@ -15,6 +15,7 @@ the EDS that masters load too: ``configs/servo_drive.eds``, or another per drive
 from __future__ import annotations
 
 import logging
+import struct
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Final
@@ -23,10 +24,12 @@ from can import BusState
 from canopen.sdo import SdoAbortedError
 
 from firmware_model import node_objects
+from firmware_model.cia402 import Command, State
 from firmware_model.drive import Drive, DriveParams
 from firmware_model.drive_params import apply_params
 from firmware_model.drive_profile import DEFAULT_EDS, FULL_PROFILE, DriveProfile
 from firmware_model.emcy import EmcyProducer
+from firmware_model.hardware_monitors import EMCY_TRIPPED, HALT, QUICK_STOP, MonitorTable
 from firmware_model.nmt import (
     EMCY_STATES,
     NEVER,
@@ -85,6 +88,7 @@ class ServoNode:
         self._last_sync_us: int | None = None  # the last SYNC's time (monitoring from it)
         self._sync_due_us = NEVER  # the first tick at which the SYNC monitor runs out
         self.powered = False
+        self.monitors = MonitorTable()  # the hardware on-monitors (0x2800-0x2811)
         self.drive = self._new_drive()
         self.can_state = BusState.ACTIVE  # its CAN controller's error state (the bus reports)
         self.params_dirty = True
@@ -127,6 +131,7 @@ class ServoNode:
 
     def _reset(self, kind: int) -> None:
         if kind == NMT_RESET_NODE:
+            self.monitors = MonitorTable()  # all disabled; the definitions are replayed
             self.drive = self._new_drive()  # the application restarts before its objects
             self.store.reset(communication_only=False)
             self.emcy.history.clear()
@@ -236,6 +241,8 @@ class ServoNode:
         if now >= self._sync_due_us:
             self._sync_lost()
         self.drive.step()
+        if self.monitors.enabled:
+            self._check_monitors()
         if self._operational:
             pdo = self.pdo
             if pdo._dirty:
@@ -258,6 +265,19 @@ class ServoNode:
             self.drive.raise_fault(EMCY_SYNC_LOST)
         else:
             self.emcy.warn(EMCY_SYNC_LOST, self.now_us)
+
+    def _check_monitors(self) -> None:
+        """Hardware on-monitors, after the servo step: each that trips acts at once (halt or
+        quick stop its joint) and is reported (EMCY 0xFF20 + its number, with the monitored
+        value; 0x2811; statusword bit 15)."""
+        for i in self.monitors.check():
+            m = self.monitors.monitors[i]
+            value = m.read() if m.read is not None else 0
+            self.emcy.warn(EMCY_TRIPPED + i, self.now_us, struct.pack("<Bi", i, value))
+            if m.action == HALT:
+                self.drive.hold_by_monitor(True)
+            elif m.action == QUICK_STOP and self.drive.sm.state is State.OPERATION_ENABLED:
+                self.drive.local_command(Command.QUICK_STOP)
 
     def _heartbeat_lost(self) -> None:
         option = self.store.value(0x6007)

@@ -20,6 +20,7 @@ from canopen.sdo import SdoAbortedError
 from firmware_model import object_map
 from firmware_model.cia402 import BRAKE_RELEASED_STATES
 from firmware_model.drive_params import param_check
+from firmware_model.hardware_monitors import COUNT, SOURCES
 from firmware_model.modes.segment_table import DriveRefusalError
 from firmware_model.object_store import ABORT_INVALID_VALUE, ABORT_STATE
 from firmware_model.pdo import is_restricted
@@ -79,7 +80,8 @@ def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
         return h[sub - 1] if sub <= len(h) else 0
 
     return {
-        "statusword": lambda: node.drive.statusword,
+        "statusword": lambda: node.drive.statusword
+        | (0x8000 if node.monitors.tripped else 0),  # bit 15: a hardware monitor tripped
         "mode_display": lambda: node.drive.mode,
         "position_demand": lambda: _int32(node.drive.set_point * cpu()),
         "position_actual": position_actual,
@@ -104,6 +106,7 @@ def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
         "inertia_count": lambda: len(seg().inertia_table),
         "location_table": lambda: encode_location_table(seg().location_table),
         "inertia_table": lambda: encode_inertia_table(seg().inertia_table),
+        "monitors_tripped": lambda: node.monitors.tripped,
     }
 
 
@@ -198,7 +201,38 @@ def _drive_actions(node: ServoNode) -> dict[str, Action]:
                                   .load_inertia_table(decode_inertia_table(v, cap))),
         "segment_control": refusing(node, 0x2300, lambda v: node.drive.segment_control(v)),
         "simulated_fault": refusing(node, 0x2700, simulated_fault),
+        **_monitor_actions(node),
     }
+
+
+def _monitor_actions(node: ServoNode) -> dict[str, Action]:
+    """The hardware on-monitors' definitions (0x2800 + i, refused while monitor i is enabled)
+    and their enabled bits (0x2810)."""
+    def definition(i: int) -> Action:
+        def action(sub: int, v: int) -> None:
+            table = node.monitors
+            if table.enabled & (1 << i):
+                raise SdoAbortedError(ABORT_STATE)
+            m = table.monitors[i]
+            if sub == 1:
+                if v and v not in SOURCES:
+                    raise SdoAbortedError(ABORT_INVALID_VALUE)
+                m.source = v
+                m.read = node.store.getter(v, 0) if v else None
+            elif sub == 2:
+                m.comparison = v
+            elif sub == 3:
+                m.threshold = v
+            elif sub == 4:
+                m.action = v
+        return action
+
+    def enabled(sub: int, v: int) -> None:
+        node.monitors.set_enabled(v)
+        node.drive.hold_by_monitor(node.monitors.halting())
+
+    return {"monitors_enabled": enabled,
+            **{f"monitor_{i}": definition(i) for i in range(COUNT)}}
 
 
 def refusing(node: ServoNode, index: int, fn: Callable[[Any], None]) -> Action:

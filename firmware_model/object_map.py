@@ -28,6 +28,8 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from firmware_model import hardware_monitors
+
 BOOLEAN, I8, I16, I32, U8, U16, U32, REAL32, VSTRING, DOMAIN = (
     0x1, 0x2, 0x3, 0x4, 0x5, 0x6, 0x7, 0x8, 0x9, 0xF)
 
@@ -254,6 +256,21 @@ def _manufacturer(add: Callable[[Obj], None], variant: Variant) -> None:
             write="simulated_fault", command=True))
     add(var(0x2610, "Standstill velocity window (counts/s)", U32, "rw", "2000", write="param"))
     add(var(0x2611, "Stop timeout (ms)", U16, "rw", "2000", write="param"))
+    for i in range(hardware_monitors.COUNT):  # the hardware on-monitors (docs/protocol.md)
+        add(group(0x2800 + i, f"Hardware monitor {i}", "record", {
+            1: Var("Monitored object (0x6064, 0x606C, 0x6077, 0x60F4; 0 none)", U16, "rw",
+                   "0"),
+            2: Var("Comparison (1 above, 2 below, 3 magnitude above)", U8, "rw", "1", low="1",
+                   high="3"),
+            3: Var("Threshold (the monitored object's units)", I32, "rw", "0"),
+            4: Var("Action (0 report, 1 halt, 2 quick stop)", U8, "rw", "0", low="0",
+                   high="2"),
+        }, write=f"monitor_{i}"))
+    add(var(0x2810, "Hardware monitors enabled (bit i: monitor i)", U8, "rw", "0", pdo=True,
+            high=f"0x{(1 << hardware_monitors.COUNT) - 1:02X}", write="monitors_enabled",
+            command=True))
+    add(var(0x2811, "Hardware monitors tripped (bit i: monitor i)", U8, "ro", "0", pdo=True,
+            read="monitors_tripped"))
 
 
 def _device_profile(add: Callable[[Obj], None], variant: Variant) -> None:
