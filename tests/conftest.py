@@ -77,6 +77,14 @@ def rig() -> Rig:
     return make_rig()
 
 
+@pytest.fixture
+def pp() -> Rig:
+    """A drive enabled in profile position (mode 1)."""
+    rig = make_rig()
+    rig.enable(mode=1)
+    return rig
+
+
 class SlippingJoint:
     """A joint port that never comes to standstill (the load drives it on at 0.5 unit/s,
     whatever the motor does): for stops that can only end by their time-out."""

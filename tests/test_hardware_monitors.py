@@ -27,13 +27,6 @@ def move_to(rig, rad: float) -> None:
     rig.cw(RUN)
 
 
-@pytest.fixture
-def pp():
-    rig = make_rig()
-    rig.enable(mode=1)
-    return rig
-
-
 def test_a_position_monitor_quick_stops_the_joint_within_a_tick_and_reports_it(pp):
     limit = pp.counts(0.2)
     define(pp, 0, 0x6064, ABOVE, limit, 2)

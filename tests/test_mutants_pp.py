@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import make_rig
-
 NEW, IMMEDIATE, RELATIVE = 0x10, 0x20, 0x40
 RUN = 0x0F
 
@@ -17,13 +15,6 @@ def setpoint(rig, rad: float, bits: int = 0) -> None:
     rig.master.sdo[0x607A].raw = rig.counts(rad)
     rig.cw(RUN | NEW | bits)
     rig.cw(RUN | bits & ~NEW)  # bit 4 back to 0: ready for the next
-
-
-@pytest.fixture
-def pp():
-    rig = make_rig()
-    rig.enable(mode=1)
-    return rig
 
 
 def test_a_relative_set_point_while_idle_adds_to_where_the_demand_is(pp):
