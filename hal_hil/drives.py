@@ -46,6 +46,8 @@ SEGMENT_CONTROL, JOINT_STATUS, SEGMENT_INDEX, THEN_TAG = 0x2300, 0x2310, 0x2311,
 SEGMENT_OBJECTS = {0x2100: 0x0F, 0x2101: 0x06, 0x2200: 0x0F, 0x2300: 0x06, 0x2310: 0x05,
                    0x2311: 0x06, 0x2312: 0x06}
 WARNING_TRACKS = 0x2500  # record, sub 1..4 = L1, W1, W2, L2 (REAL32, SI units)
+MONITOR_TABLE = 0x2800  # hardware monitor n: record 0x2800 + n, sub 1..4 (docs/protocol.md)
+MONITORS_ENABLED = 0x2810  # U8, bit n enables monitor n
 
 FEED_FORWARD_KINDS = ("auto", "torque", "velocity", "off")
 
@@ -104,6 +106,9 @@ class Capabilities:
     modes: frozenset[int]
     segment_tables: bool
     warning_tracks: bool
+    # hal-hil's hardware on-monitors (0x2800 + n with its 4 entries, and the enable bits of
+    # 0x2810; docs/protocol.md section 10): how many; 0 = none, monitor in software instead
+    hardware_monitors: int = 0
 
     def has(self, index: int, sub: int = 0) -> bool:
         return (index, sub) in self.objects
@@ -198,8 +203,12 @@ def capabilities(od: canopen.ObjectDictionary) -> Capabilities:
         modes.add(Mode.SEGMENT_TABLES)
     tracks = isinstance(od.get(WARNING_TRACKS), ODRecord) and all(
         types.get((WARNING_TRACKS, s)) == 0x08 for s in (1, 2, 3, 4))
+    monitors = 0
+    if (MONITORS_ENABLED, 0) in objects:
+        while all((MONITOR_TABLE + monitors, s) in objects for s in (1, 2, 3, 4)):
+            monitors += 1
     return Capabilities(frozenset(objects), frozenset(mappable), types, frozenset(modes),
-                        segs, tracks)
+                        segs, tracks, monitors)
 
 
 @dataclass(frozen=True)

@@ -130,3 +130,21 @@ def test_the_table_trips_once_and_reenabling_rearms():
     assert t.tripped == 0b011 and not t.halting()
     t.set_enabled(0b111)
     assert t.check() == [2]
+
+
+def test_the_host_reads_from_the_eds_how_many_monitors_a_drive_has():
+    import canopen
+
+    from firmware_model import PLAIN_EDS
+    from firmware_model.node import DEFAULT_EDS
+    from hal_hil.drives import capabilities
+
+    assert capabilities(canopen.import_od(str(DEFAULT_EDS), 1)).hardware_monitors == 4
+    assert capabilities(canopen.import_od(str(PLAIN_EDS), 1)).hardware_monitors == 0
+
+
+def test_the_decoder_names_a_monitor_trip():
+    from hal_hil.decode.tables import emcy_meaning
+
+    assert emcy_meaning(0xFF22) == ("hardware monitor 2 tripped (manufacturer-specific, "
+                                    "hal-hil drive)")

@@ -2,7 +2,8 @@
 
 Sources: CiA 301 4.2 (tables 21 and 22: emergency error codes, error register; table 22 SDO
 abort codes; 7.2.8 NMT), CiA 402-2 / IEC 61800-7-201 (drive error codes, controlword), and
-this project's drive (docs/protocol.md: 0xFF10 SYNC lost, 0x6320 refused RPDO value).
+this project's drive (docs/protocol.md: 0xFF10 SYNC lost, 0xFF20-0xFF23 hardware monitor n
+tripped, 0x6320 refused RPDO value).
 """
 
 from __future__ import annotations
@@ -94,6 +95,8 @@ EMCY_CODES = {
     0xF000: "additional functions",
     0xFF00: "device specific",
     0xFF10: "SYNC lost (manufacturer-specific, hal-hil drive)",
+    **{0xFF20 + n: f"hardware monitor {n} tripped (manufacturer-specific, hal-hil drive)"
+       for n in range(4)},
 }
 
 
