@@ -21,7 +21,7 @@ import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from hal_hil import cia402
+from hal_hil import cia402, drive_monitors
 from hal_hil.clock import HostTimeoutError
 from hal_hil.drives import MODE_DISPLAY
 from hal_hil.dynamics import ArmModel, InertiaSegment
@@ -218,7 +218,9 @@ class MotionRuntime:
 
     def _on_emcy(self, link: JointLink, code: int) -> None:
         logger.warning("node %d (%s): EMCY 0x%04X", link.cfg.node_id, link.cfg.name, code)
-        self._fail(link, f"EMCY 0x{code:04X} from {link.cfg.name}")
+        n = drive_monitors.trip_number(code)
+        self._fail(link, f"EMCY 0x{code:04X} from {link.cfg.name}" if n is None else
+                   f"hardware monitor {n} of {link.cfg.name} tripped (EMCY 0x{code:04X})")
 
     def _on_lost(self, link: JointLink) -> None:
         self._fail(link, link.lost_why or f"{link.cfg.name} lost")

@@ -96,7 +96,7 @@ EMCY_CODES = {
     0xFF00: "device specific",
     0xFF10: "SYNC lost (manufacturer-specific, hal-hil drive)",
     **{0xFF20 + n: f"hardware monitor {n} tripped (manufacturer-specific, hal-hil drive)"
-       for n in range(4)},
+       for n in range(16)},
 }
 
 
