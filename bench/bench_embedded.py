@@ -262,10 +262,10 @@ def run_case(program: Path = PROGRAM, robot: Path = ROBOT, rack: Path = RACK,
 def _build() -> str:
     """Which build of the measured tree runs (a tree from before the compiled build: plain)."""
     try:
-        from hal_hil.compiled import guard
+        from hal_hil.compiled import build_name
     except ImportError:
         return "plain Python"
-    return "compiled (mypyc)" if guard().compiled else "plain Python"
+    return build_name()
 
 
 def _program_run_for(run: Callable[..., int], master: Any, code: Any) -> int:

@@ -35,7 +35,7 @@ from pathlib import Path
 import can
 import mujoco
 
-from hal_hil.compiled import PURE_ENV, guard
+from hal_hil.compiled import PURE_ENV, build_name
 from sim_bridge.config import load_rack_config
 from sim_bridge.inproc_bus import remove_channel
 from sim_bridge.rack import Rack
@@ -182,7 +182,7 @@ def main() -> None:
             pure.append(_pure_repeat(args.seconds))
     bare_rtf = statistics.median(bare)
     out = {"benchmark": "rack in virtual time, 6 joints, 1 kHz servo and physics",
-           "build": "compiled (mypyc)" if guard().compiled else "plain Python",
+           "build": build_name(),
            "repeat": args.repeat, "simulated_s_per_case": args.seconds,
            "bare_mj_step_real_time_factor": round(bare_rtf, 1), "cases": []}
     for i, runs in enumerate(cases.values()):

@@ -31,9 +31,8 @@ REPORT: Final = 0
 HALT: Final = 1
 QUICK_STOP: Final = 2
 EMCY_TRIPPED: Final = 0xFF20  # + the monitor's number (manufacturer-specific EMCY codes)
-# what may be monitored: object (sub-index 0) -> the node's getter of its value
-SOURCES: Final = {0x6064: "position_actual", 0x606C: "velocity_actual",
-                  0x6077: "torque_actual", 0x60F4: "following_error"}
+# what may be monitored (sub-index 0): actual position, velocity, torque, following error
+SOURCES: Final = frozenset({0x6064, 0x606C, 0x6077, 0x60F4})
 
 
 @dataclass
@@ -44,10 +43,7 @@ class Monitor:
     action: int = REPORT
     read: Callable[[], int] | None = None  # the source's getter, bound by the node
 
-    def holds(self) -> bool:
-        if self.read is None:
-            return False
-        v = self.read()
+    def holds(self, v: int) -> bool:
         if self.comparison == ABOVE:
             return v > self.threshold
         if self.comparison == BELOW:
@@ -69,14 +65,17 @@ class MonitorTable:
         self.tripped &= mask & ~newly
         self.enabled = mask
 
-    def check(self) -> list[int]:
-        """The monitors that trip now (enabled, not yet tripped, their condition holds)."""
+    def check(self) -> list[tuple[int, int]]:
+        """The monitors that trip now (enabled, not yet tripped, a source defined, their
+        condition holds), each with the value it tripped at."""
         fired = []
         for i, m in enumerate(self.monitors):
             bit = 1 << i
-            if self.enabled & bit and not self.tripped & bit and m.holds():
-                self.tripped |= bit
-                fired.append(i)
+            if self.enabled & bit and not self.tripped & bit and m.read is not None:
+                v = m.read()
+                if m.holds(v):
+                    self.tripped |= bit
+                    fired.append((i, v))
         return fired
 
     def halting(self) -> bool:

@@ -270,9 +270,8 @@ class ServoNode:
         """Hardware on-monitors, after the servo step: each that trips acts at once (halt or
         quick stop its joint) and is reported (EMCY 0xFF20 + its number, with the monitored
         value; 0x2811; statusword bit 15)."""
-        for i in self.monitors.check():
+        for i, value in self.monitors.check():
             m = self.monitors.monitors[i]
-            value = m.read() if m.read is not None else 0
             self.emcy.warn(EMCY_TRIPPED + i, self.now_us, struct.pack("<Bi", i, value))
             if m.action == HALT:
                 self.drive.hold_by_monitor(True)

@@ -33,6 +33,7 @@ from hal_hil.project import ROOT
 
 MANIFEST = ROOT / "firmware_model" / "native.json"  # written by tools/compile.py
 PURE_ENV = "HAL_HIL_PURE"  # "1": run every module from its source, even where built
+PACKAGES = ("firmware_model", "sim_bridge", "hal_hil")  # whose modules the build may hold
 
 
 @dataclass
@@ -116,5 +117,10 @@ def running_compiled() -> list[str]:
     """The modules imported so far that run as extension modules (for benchmark reports)."""
     suffixes = tuple(importlib.machinery.EXTENSION_SUFFIXES)
     return sorted(name for name, m in list(sys.modules.items())
-                  if name.split(".")[0] in ("firmware_model", "sim_bridge", "hal_hil")
+                  if name.split(".")[0] in PACKAGES
                   and str(getattr(m, "__file__", "") or "").endswith(suffixes))
+
+
+def build_name() -> str:
+    """Which build this process runs, as benchmarks report it."""
+    return "compiled (mypyc)" if guard().compiled else "plain Python"

@@ -123,13 +123,13 @@ def test_the_table_trips_once_and_reenabling_rearms():
     assert t.check() == []  # nothing enabled
     t.set_enabled(0b111)
     value[0] = 6
-    assert t.check() == [0, 2] and t.check() == [] and t.halting()
+    assert t.check() == [(0, 6), (2, 6)] and t.check() == [] and t.halting()
     value[0] = -6
-    assert t.check() == [1]
+    assert t.check() == [(1, -6)]
     t.set_enabled(0b011)  # monitor 2 disabled: untripped, no halt
     assert t.tripped == 0b011 and not t.halting()
     t.set_enabled(0b111)
-    assert t.check() == [2]
+    assert t.check() == [(2, -6)]
 
 
 def test_the_host_reads_from_the_eds_how_many_monitors_a_drive_has():

@@ -30,9 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ["HAL_HIL_PURE"] = "1"  # (this tool's own imports: no word about the build it replaces)
-from hal_hil.compiled import GROUP_LIBRARY, MANIFEST, source_digest  # noqa: E402
-
-PACKAGES = ("firmware_model", "sim_bridge", "hal_hil")
+from hal_hil.compiled import GROUP_LIBRARY, MANIFEST, PACKAGES, source_digest  # noqa: E402
 
 
 class _UnavailableError(Exception):
