@@ -8,7 +8,7 @@ force, drive and nodrive bits). Here a table is a DOMAIN object written by SDO, 
 little-endian array of fixed-size records (docs/protocol.md has the byte layout):
 
     location segment (32 bytes): a5 a4 a3 a2 a1 a0 (REAL32, joint SI unit), duration_ms
-                                 (UNSIGNED32), then_tag (UNSIGNED16), reserved (UNSIGNED16 = 0)
+                                 (UNSIGNED32), then_tag (UNSIGNED16), frame (UNSIGNED16)
     inertia segment  (24 bytes): j1 j0 (REAL32, kg m^2 or kg), g1 g0 (REAL32, N m or N),
                                  duration_ms (UNSIGNED32), control (UNSIGNED16), reserved (= 0)
 
@@ -66,6 +66,7 @@ class LocationSegment:
     coefficients: tuple[float, float, float, float, float, float]  # a5..a0
     duration_ms: int
     then_tag: int = 0
+    frame: int = 0  # the frame assumed at the segment's end (the seed's pointer); 0: none
 
     @classmethod
     def rest_to_rest(cls, p0: float, p1: float, duration_ms: int,
@@ -99,7 +100,7 @@ class InertiaSegment:
 
 
 def encode_location_table(segments: Sequence[LocationSegment]) -> bytes:
-    return b"".join(LOCATION_RECORD.pack(*s.coefficients, s.duration_ms, s.then_tag, 0)
+    return b"".join(LOCATION_RECORD.pack(*s.coefficients, s.duration_ms, s.then_tag, s.frame)
                     for s in segments)
 
 
@@ -131,10 +132,10 @@ def _check_common(i: int, floats: Sequence[float], duration: int, reserved: int,
 
 def decode_location_table(data: bytes, capacity: int) -> tuple[LocationSegment, ...]:
     out = []
-    for i, (a5, a4, a3, a2, a1, a0, dur, tag, res) in enumerate(
+    for i, (a5, a4, a3, a2, a1, a0, dur, tag, frame) in enumerate(
             _records(bytes(data), LOCATION_RECORD, capacity, "location")):
-        _check_common(i, (a5, a4, a3, a2, a1, a0), dur, res, "location")
-        out.append(LocationSegment((a5, a4, a3, a2, a1, a0), dur, tag))
+        _check_common(i, (a5, a4, a3, a2, a1, a0), dur, 0, "location")
+        out.append(LocationSegment((a5, a4, a3, a2, a1, a0), dur, tag, frame))
     return tuple(out)
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hal_hil.frames import Frame
-from hal_hil.kinematics import StanfordArmIK
+from hal_hil.kinematics import ArmKinematics, StanfordArmIK, numeric_ik
 from hal_hil.trajectory import GoTable, Via
 
 TOOL_AXIS = (1.0, 0.0, 0.0)  # the tool points along its site's x (configs/stanford_arm.xml)
@@ -82,4 +82,12 @@ def stanford_solver(ik: StanfordArmIK) -> Solve:
     refusals name the frame)."""
     def solve(frame: Frame, near: Sequence[float], name: str) -> np.ndarray:
         return ik.inverse(frame, current=near, name=name)
+    return solve
+
+
+def numeric_solver(kin: ArmKinematics) -> Solve:
+    """``solve`` from the numeric inverse (damped least squares from the via before), for arms
+    without a closed form."""
+    def solve(frame: Frame, near: Sequence[float], name: str) -> np.ndarray:
+        return numeric_ik(kin, frame, near, name=name)
     return solve

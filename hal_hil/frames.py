@@ -69,10 +69,25 @@ class Frame:
     def at(cls, position: Sequence[float], rotation: np.ndarray | None = None) -> Frame:
         return cls(np.eye(3) if rotation is None else rotation, _vector(position))
 
-    def __mul__(self, other: Frame) -> Frame:
+    def __mul__(self, other: Frame | np.ndarray) -> Frame | np.ndarray:
+        """A frame composed with ``other``; a vector (a point given in this frame) mapped
+        into the outer frame, as the language's ``f * v``."""
         if isinstance(other, Frame):
             return Frame(self.rotation @ other.rotation,
                          self.rotation @ other.position + self.position)
+        if isinstance(other, np.ndarray):
+            return self.apply(other)
+        return NotImplemented
+
+    def __add__(self, d: np.ndarray) -> Frame:
+        """The language's ``f + v``: this frame shifted by ``v`` in the outer frame."""
+        if isinstance(d, np.ndarray):
+            return self.shifted(d)
+        return NotImplemented
+
+    def __sub__(self, d: np.ndarray) -> Frame:
+        if isinstance(d, np.ndarray):
+            return self.shifted(-d)
         return NotImplemented
 
     def apply(self, v: Sequence[float]) -> np.ndarray:
@@ -104,6 +119,33 @@ class Frame:
     def __repr__(self) -> str:
         p = ", ".join(f"{x:.6g}" for x in self.position)
         return f"Frame(position=({p}), rotation={np.round(self.rotation, 6).tolist()})"
+
+
+def axis_angle(r: np.ndarray) -> tuple[np.ndarray, float]:
+    """The unit axis and angle (0 to pi) of the rotation ``r`` (the axis is Z for none)."""
+    angle = rotation_angle(r)
+    if angle < 1e-12:
+        return np.array(Z), 0.0
+    if math.pi - angle < 1e-6:  # half a turn: the axis from the symmetric part
+        m = (r + np.eye(3)) / 2.0
+        k = int(np.argmax(np.diag(m)))
+        a = m[:, k] / math.sqrt(max(m[k, k], 1e-300))
+    else:
+        a = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    return a / float(np.linalg.norm(a)), angle
+
+
+def text(value: object) -> str:
+    """A value as PRINT shows it, in SI: a vector ``(x, y, z)``, a frame
+    ``FRAME(ROT((ax, ay, az), angle), (x, y, z))`` with the angle in rad, a number ``%.6g``."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, Frame):
+        a, angle = axis_angle(value.rotation)
+        return f"FRAME(ROT({text(a)}, {angle:.6g}), {text(value.position)})"
+    if isinstance(value, np.ndarray):
+        return "(" + ", ".join(f"{x:.6g}" for x in value) + ")"
+    return f"{value:.6g}"
 
 
 def _proper_rotation(m: list[list[float]], tol: float = 1e-9) -> bool:

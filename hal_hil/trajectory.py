@@ -38,6 +38,7 @@ class LocationSegment:
     coefficients: Quintic  # a5..a0
     duration_ms: int
     then_tag: int = 0
+    frame: int = 0  # the frame word: the id of the frame the segment ends at (0: none)
 
     def position(self, s: float | np.ndarray) -> float | np.ndarray:
         return np.polyval(self.coefficients, s)
@@ -57,6 +58,7 @@ class Via:
     positions: tuple[float, ...]
     duration_ms: int
     then_tag: int = 0
+    frame: int = 0  # the id of the frame this via is (0: a joint via): the segments' frame word
 
 
 @dataclass(frozen=True)
@@ -138,7 +140,8 @@ def location_tables(go: GoTable) -> list[list[LocationSegment]]:
     for j in range(m):
         pts = [go.start[j], *(v.positions[j] for v in go.vias)]
         coef = quintic_spline(pts, durations)
-        tables.append([LocationSegment(_quintic(coef[i]), v.duration_ms, v.then_tag)
+        tables.append([LocationSegment(_quintic(coef[i]), v.duration_ms, v.then_tag,
+                                       v.frame)
                        for i, v in enumerate(go.vias)])
     return tables
 

@@ -87,8 +87,8 @@ def test_every_refusal_names_its_cause_with_the_right_abort_code():
         ABORT_VALUE_TOO_LOW, "location segment 2 has duration 0 ms")
     assert refusal(decode_inertia_table, inertia(dur=0)) == (
         ABORT_VALUE_TOO_LOW, "inertia segment 0 has duration 0 ms")
-    assert refusal(decode_location_table, location(res=1)) == (
-        ABORT_INVALID_VALUE, "location segment 0 has reserved bits set")
+    # a location segment's last word is its frame word (issue 12): any value is taken
+    assert decode_location_table(location(res=7), 4)[0].frame == 7
     assert refusal(decode_inertia_table, inertia() + inertia(res=0x8000)) == (
         ABORT_INVALID_VALUE, "inertia segment 1 has reserved bits set")
     assert refusal(decode_inertia_table, inertia(ctl=0x5)) == (

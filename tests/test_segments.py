@@ -48,7 +48,6 @@ def test_inertia_table_round_trip():
     (struct.pack("<6fIHH", 0, 0, 0, math.nan, 0, 0, 100, 0, 0), 0x06090030),  # NaN
     (struct.pack("<6fIHH", 0, 0, 0, math.inf, 0, 0, 100, 0, 0), 0x06090030),  # inf
     (struct.pack("<6fIHH", 0, 0, 0, 0, 0, 0, 0, 0, 0), 0x06090032),  # zero duration
-    (struct.pack("<6fIHH", 0, 0, 0, 0, 0, 0, 10, 0, 7), 0x06090030),  # reserved bits
 ])
 def test_malformed_location_tables_are_refused(data, code):
     with pytest.raises(TableError) as err:
@@ -106,3 +105,16 @@ def test_inertia_queue_runs_on_its_own_clock():
     s = f.sample()  # past the end of the inertia queue: its last segment's end value holds
     assert f.in_index == 1 and s.inertia == 3.0 and s.gravity == 20.0
     assert s.control == InertiaControl.NODRIVE
+
+
+def test_the_frame_word_of_a_location_segment_is_carried_both_ways():
+    """Issue 12: the last word of a location record is the id of the frame the segment ends
+    at (the seed's frame pointer), not a reserved word: the host writes it, the drive keeps
+    it, the decoder shows it."""
+    from hal_hil.tables import encode_location, location_table_text
+    from hal_hil.trajectory import LocationSegment as HostSegment
+    host = [HostSegment((0.0, 0.0, 0.0, 0.0, 0.0, 1.0), 600, 1, 3),
+            HostSegment((0.0, 0.0, 0.0, 0.0, 0.0, 2.0), 400, 2, 0)]
+    data = encode_location(host)
+    assert [(s.then_tag, s.frame) for s in decode_location_table(data, 64)] == [(1, 3), (2, 0)]
+    assert location_table_text(data) == "2 location segments: 600 ms THEN 1 frame 3; 400 ms THEN 2"

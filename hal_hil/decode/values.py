@@ -181,6 +181,13 @@ class NodeDictionary:
             return bytes(raw)
 
     def show(self, index: int, sub: int, value: Value) -> str:
+        if isinstance(value, bytes | bytearray) and index == 0x2100:  # a location table
+            # (imported here: firmware_model reads this module, and hal_hil.tables would bring
+            # the host's trajectory and dynamics with it)
+            from hal_hil.tables import location_table_text
+            table = location_table_text(bytes(value))
+            if table is not None:
+                return f"{_plain(value)} ({table})"
         if isinstance(value, bytes | bytearray | str):
             return _plain(value)
         return self.formatter(index, sub)(value)

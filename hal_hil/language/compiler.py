@@ -22,11 +22,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hal_hil.config import JointConfig
-from hal_hil.language import syntax as syn
+from hal_hil.frames import Frame
+from hal_hil.language import syntax
+from hal_hil.language import tree as syn
 from hal_hil.language import units as u
-from hal_hil.language.syntax import Block, CompileError, Ident, Name, Pos, Stmt
-from hal_hil.runtime.code import Builder, Code, MonitorSpec, MoveSpec, ViaSpec
+from hal_hil.language.geometry import kind_name
+from hal_hil.language.moves import MoveCompiler
+from hal_hil.language.syntax import CompileError
+from hal_hil.language.tree import Block, Ident, Name, Pos, Stmt
+from hal_hil.runtime.code import Builder, Code, MonitorSpec
 
 _ARTICLE = {"joint": "a joint", "group": "a group", "event": "an event",
             "variable": "a variable", "monitor": "a monitor"}
@@ -40,13 +47,14 @@ class _Decl:
     index: int = -1  # event or monitor index
 
 
-class _Compiler(u.ExpressionChecker):
+class _Compiler(MoveCompiler):
     def __init__(self, source: str, joints: Sequence[JointConfig]) -> None:
         self.source = source
         self.b = Builder(source)
         self.joints = {j.name: j for j in joints}
         self.names: dict[str, _Decl] = {}
         self.dims: dict[str, u.Dim | None] = {}  # variable -> dimension (None: not yet known)
+        self.kinds: dict[str, str] = {}  # variable -> "frame", "vector", "rot" (else a number)
         self.buffers: list[list[Any]] = [[]]  # str: a label; tuple: (op, args, pos)
         self.buf = self.buffers[0]
         for j in joints:
@@ -88,7 +96,7 @@ class _Compiler(u.ExpressionChecker):
 
     # ---- names ---------------------------------------------------------------------------
     def declare(self, ident: Ident, kind: str, index: int = -1) -> _Decl:
-        if ident.name.upper() in syn.KEYWORDS:
+        if ident.name.upper() in syntax.KEYWORDS:
             raise self.err(ident.pos, f"'{ident.name}' is a keyword, not a name")
         old = self.names.get(ident.name.lower())
         if old is not None:
@@ -119,6 +127,9 @@ class _Compiler(u.ExpressionChecker):
         if dim is None:  # never given a value: a plain number from now on
             dim = self.dims[name] = u.NONE
         return name, dim
+
+    def value_kind(self, name: str) -> str:
+        return self.kinds.get(name, "scalar")
 
     def joint(self, e: Name) -> JointConfig:
         return self.joints[self.lookup(e, "joint").canon]
@@ -152,6 +163,9 @@ class _Compiler(u.ExpressionChecker):
         elif isinstance(s, syn.ScalarDecl):
             for ident, value in s.items:
                 self.scalar(ident, value)
+        elif isinstance(s, syn.ValueDecl):
+            for ident, value in s.items:
+                self.value_decl(s.kind, ident, value)
         elif isinstance(s, syn.MonitorDecl):
             k = self.b.monitor(MonitorSpec(s.name.name, ("num", 0.0)))
             self.declare(s.name, "monitor", k)
@@ -209,7 +223,7 @@ class _Compiler(u.ExpressionChecker):
             self.dims[ident.name] = None
             self.b.variable(ident.name, 0.0)
             return
-        v = self.expr(value)
+        v = self.number(self.expr(value), value, f"the value of SCALAR {ident.name}")
         if v.const is None:
             raise self.err(value.pos, f"the value of SCALAR {ident.name} must be a constant "
                                       f"(it is set before the program runs); assign "
@@ -217,15 +231,32 @@ class _Compiler(u.ExpressionChecker):
         self.dims[ident.name] = v.dim
         self.b.variable(ident.name, v.const)
 
+    def value_decl(self, kind: str, ident: Ident, value: syn.Expr | None) -> None:
+        """FRAME, VECTOR, ROT: a frame or rotation starts as the identity, a vector as zero
+        (its dimension then fixed by its first value); a value given is assigned when the
+        program reaches the declaration."""
+        self.declare(ident, "variable")
+        self.kinds[ident.name] = kind
+        self.dims[ident.name] = None if kind == "vector" else u.NONE
+        self.b.variable(ident.name, np.zeros(3) if kind == "vector" else Frame())
+        if value is not None:
+            self.assign(syn.Assign(ident.pos, ident, value))
+
     def assign(self, s: syn.Assign) -> None:
         name = self.lookup(s.name, "variable").canon
         v = self.expr(s.value)
+        kind = self.value_kind(name)
+        if v.kind != kind:
+            holds = {"frame": "a frame", "vector": "a vector", "rot": "a rotation"}
+            raise self.err(s.value.pos, f"{name} holds {holds.get(kind, 'a number')}, so it "
+                                        f"cannot be given {kind_name(v)} ({s.value.text})")
         had = self.dims[name]
         if had is None:
             self.dims[name] = v.dim
         elif had != v.dim:
-            raise self.err(s.value.pos, f"{name} holds {u.dim_name(had)} (its first value), so it "
-                                        f"cannot be given {u.dim_name(v.dim)} ({s.value.text})")
+            what = kind_name(u.Val((), had, kind=kind))
+            raise self.err(s.value.pos, f"{name} holds {what} (its first value), so it "
+                                        f"cannot be given {kind_name(v)} ({s.value.text})")
         self.emit("ASSIGN", name, v.tree, pos=s.pos)
 
     def if_stmt(self, s: syn.If, group: str | None, declared: list[int]) -> None:
@@ -251,90 +282,7 @@ class _Compiler(u.ExpressionChecker):
                                   "own group inside a move's ON or THEN clause)")
         return group
 
-    # ---- motions and monitors ------------------------------------------------------------
-    def move(self, s: syn.Move) -> None:
-        group = self.group_of(s.group)
-        joints = [self.joints[j] for j in self.b.code.groups[group]]
-        vias: list[ViaSpec] = []
-        totals: list[tuple[syn.WithDuration, u.Val]] = []
-        ons: list[int] = []
-        goal = self.point(s.goal, "goal", group, joints)
-        durations: list[tuple[syn.Point, u.Val | None]] = [(s.goal, goal[1])]
-        for c in s.clauses:
-            if isinstance(c, syn.Point):
-                spec, dur = self.point(c, "via", group, joints)
-                vias.append(spec)
-                durations.insert(-1, (c, dur))
-            elif isinstance(c, syn.WithDuration):
-                if totals:
-                    raise self.err(c.pos, "WITH DURATION is given twice")
-                totals.append((c, self.time(c.value)))
-            else:
-                k = self.b.monitor(MonitorSpec("", ("num", 0.0)))
-                self.monitor(k, f"on@{c.pos[0]}:{c.pos[1]}", c, group, c.pos)
-                ons.append(k)
-        self.check_durations(s, durations, totals[0] if totals else None)
-        m = self.b.move(MoveSpec(group, (*vias, goal[0]),
-                                 totals[0][1].tree if totals else None, s.pos))
-        self.emit("PREPARE_MOVE", m, pos=s.pos)
-        for k in ons:
-            self.emit("WAIT_ENABLE", k, pos=s.pos)
-        self.emit("START_MOVE", m, pos=s.pos)
-        self.emit("WAIT", pos=s.pos)
-
-    def point(self, p: syn.Point, kind: str, group: str,
-              joints: Sequence[JointConfig]) -> tuple[ViaSpec, u.Val | None]:
-        if len(p.coords) != len(joints):
-            n = len(joints)
-            raise self.err(p.pos, f"group {group} has {n} joint{'s' * (n != 1)} "
-                                  f"({', '.join(j.name for j in joints)}), but the {kind} "
-                                  f"gives {len(p.coords)} coordinate{'s' * (len(p.coords) != 1)}")
-        coords = tuple(self.coordinate(c, j, kind).tree for c, j in zip(p.coords, joints,
-                                                                          strict=True))
-        dur = self.time(p.duration) if p.duration is not None else None
-        then = self.chunk("then", p.then, p.then.pos, group) if p.then is not None else None
-        return ViaSpec(coords, dur.tree if dur else None, then, p.pos), dur
-
-    def coordinate(self, c: syn.Expr, j: JointConfig, kind: str) -> u.Val:
-        v = self.expr(c)
-        need = u.LENGTH if j.prismatic else u.ANGLE
-        if v.dim != need:
-            what = (c.text if isinstance(c, syn.Num) and c.unit
-                    else f"{c.text} ({u.dim_name(v.dim)})")
-            raise self.err(c.pos, f"{what} given for {'prismatic' if j.prismatic else 'revolute'}"
-                                  f" joint {j.name}, which needs {u.dim_name(need)}")
-        lo, hi = j.limits
-        if v.const is not None and not lo <= v.const <= hi:
-            limit = hi if v.const > hi else lo
-            raise self.err(c.pos, f"{j.name} {kind} {u.show_plain(v.const, v.shown, need)} is "
-                                  f"beyond its limit {u.show(limit, v.shown, need)}")
-        return v
-
-    def check_durations(self, s: syn.Move, segments: list[tuple[syn.Point, u.Val | None]],
-                        total: tuple[syn.WithDuration, u.Val] | None) -> None:
-        """A duration for every segment, from its WHERE or shared out of WITH DURATION; with
-        constants, the WHEREs must fit in the WITH."""
-        given = [d for _, d in segments if d is not None]
-        if total is None:
-            if not given:
-                raise self.err(s.pos, "a move needs a DURATION (WITH DURATION = t, or WHERE "
-                                      "DURATION = t for each of its segments)")
-            for p, d in segments:
-                if d is None:
-                    raise self.err(p.pos, "this segment has no WHERE DURATION and the move no "
-                                          "WITH DURATION to share out")
-            return
-        clause, t = total
-        if t.const is None or any(d.const is None for d in given) or not given:
-            return
-        spent = sum(d.const for d in given)  # type: ignore[misc]
-        if len(given) == len(segments) and abs(spent - t.const) > 1e-9:
-            raise self.err(clause.pos, f"the segments' WHERE DURATIONs add up to {spent:g} s, "
-                                       f"but WITH DURATION is {t.const:g} s")
-        if len(given) < len(segments) and spent >= t.const:
-            raise self.err(clause.pos, f"the WHERE DURATIONs ({spent:g} s) leave nothing of "
-                                       f"WITH DURATION = {t.const:g} s for the other segments")
-
+    # ---- monitors ----------------------------------------------------------------------
     def monitor(self, k: int, name: str, on: syn.OnClause, group: str | None, pos: Pos) -> None:
         """Monitor k: a leading STOP is its immediate action, the rest its conclusion."""
         cond = self.condition(on.condition)
@@ -357,7 +305,7 @@ def compile_program(text: str, source: str, joints: Sequence[JointConfig]) -> Co
     """Compile a program's text for a robot with these joints (``Code.source`` = source).
 
     Raises ``CompileError`` (``file:line:column: reason``) for anything malformed."""
-    program = syn.parse(text, source)
+    program = syntax.parse(text, source)
     return _Compiler(source, joints).program(program.body, program.end)
 
 

@@ -10,7 +10,6 @@ with a reason in the language's words (``expected ';' after ')'``), not lark's t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -18,11 +17,43 @@ from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 from lark.lexer import PatternStr
 
-Pos = tuple[int, int]
+from hal_hil.language.tree import (
+    Assign,
+    Bin,
+    Block,
+    Call,
+    Cobegin,
+    Deproach,
+    EventDecl,
+    EventStmt,
+    GroupDecl,
+    Ident,
+    If,
+    MonitorDecl,
+    Move,
+    Name,
+    Num,
+    OnClause,
+    Pause,
+    Point,
+    Pos,
+    Print,
+    Program,
+    ScalarDecl,
+    Stop,
+    Str,
+    Switch,
+    Unary,
+    ValueDecl,
+    While,
+    WithDuration,
+)
+
 KEYWORDS = frozenset((
     "MOVE", "TO", "VIA", "WHERE", "DURATION", "THEN", "WITH", "ON", "DO", "MONITOR", "EVERY",
     "ENABLE", "DISABLE", "GROUP", "EVENT", "SCALAR", "SIGNAL", "WAIT", "STOP", "PAUSE", "IF",
-    "ELSE", "WHILE", "PRINT", "BEGIN", "END", "COBEGIN", "COEND", "AND", "OR", "NOT", "COMMENT"))
+    "ELSE", "WHILE", "PRINT", "BEGIN", "END", "COBEGIN", "COEND", "AND", "OR", "NOT", "COMMENT",
+    "FRAME", "VECTOR", "ROT", "APPROACH", "DEPARTURE"))
 UNIT_LIST = "deg, rad, mm, cm, m, ms, s, sec, N*m, Nm, N"  # the spellings the UNIT token takes
 
 
@@ -32,180 +63,6 @@ class CompileError(ValueError):
     def __init__(self, source: str, line: int, column: int, reason: str) -> None:
         super().__init__(f"{source}:{line}:{column}: {reason}")
         self.source, self.line, self.column, self.reason = source, line, column, reason
-
-
-# ---- the syntax tree ---------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Expr:
-    pos: Pos
-    text: str  # the source text, for messages
-
-
-@dataclass(frozen=True)
-class Num(Expr):
-    value: float  # as written
-    unit: str | None  # as written (deg, mm, N*m ...), None for a bare number
-
-
-@dataclass(frozen=True)
-class Str(Expr):
-    value: str
-
-
-@dataclass(frozen=True)
-class Name(Expr):
-    name: str
-
-
-@dataclass(frozen=True)
-class Bin(Expr):
-    op: str  # + - * / < <= > >= == != AND OR
-    left: Expr
-    right: Expr
-    op_pos: Pos
-
-
-@dataclass(frozen=True)
-class Unary(Expr):
-    op: str  # - or NOT
-    operand: Expr
-
-
-@dataclass(frozen=True)
-class Call(Expr):
-    name: str
-    args: tuple[Expr, ...]
-
-
-@dataclass(frozen=True)
-class Ident:
-    name: str
-    pos: Pos
-
-
-@dataclass(frozen=True)
-class Stmt:
-    pos: Pos
-
-
-@dataclass(frozen=True)
-class GroupDecl(Stmt):
-    name: Ident
-    members: tuple[Ident, ...]
-
-
-@dataclass(frozen=True)
-class EventDecl(Stmt):
-    names: tuple[Ident, ...]
-
-
-@dataclass(frozen=True)
-class ScalarDecl(Stmt):
-    items: tuple[tuple[Ident, Expr | None], ...]
-
-
-@dataclass(frozen=True)
-class OnClause:
-    condition: Expr
-    every: Expr | None
-    body: Stmt
-    pos: Pos  # of ON
-
-
-@dataclass(frozen=True)
-class MonitorDecl(Stmt):
-    name: Ident
-    on: OnClause
-
-
-@dataclass(frozen=True)
-class Switch(Stmt):
-    """ENABLE or DISABLE of a monitor."""
-
-    name: Ident
-    enable: bool
-
-
-@dataclass(frozen=True)
-class Point:
-    coords: tuple[Expr, ...]
-    duration: Expr | None  # WHERE DURATION
-    then: Stmt | None
-    pos: Pos  # of the goal's '('
-
-
-@dataclass(frozen=True)
-class WithDuration:
-    value: Expr
-    pos: Pos
-
-
-@dataclass(frozen=True)
-class Move(Stmt):
-    group: Ident
-    goal: Point
-    clauses: tuple[Point | WithDuration | OnClause, ...]  # in source order; a Point is a VIA
-
-
-@dataclass(frozen=True)
-class EventStmt(Stmt):
-    """SIGNAL or WAIT of an event."""
-
-    event: Ident
-    signal: bool
-
-
-@dataclass(frozen=True)
-class Stop(Stmt):
-    group: Ident | None
-
-
-@dataclass(frozen=True)
-class Pause(Stmt):
-    seconds: Expr
-
-
-@dataclass(frozen=True)
-class Assign(Stmt):
-    name: Ident
-    value: Expr
-
-
-@dataclass(frozen=True)
-class If(Stmt):
-    condition: Expr
-    then: Stmt
-    otherwise: Stmt | None
-
-
-@dataclass(frozen=True)
-class While(Stmt):
-    condition: Expr
-    body: Stmt
-
-
-@dataclass(frozen=True)
-class Print(Stmt):
-    items: tuple[Expr, ...]
-
-
-@dataclass(frozen=True)
-class Block(Stmt):
-    body: tuple[Stmt, ...]
-    end: Pos  # of END: where the block's DISABLEs and WAIT come from
-
-
-@dataclass(frozen=True)
-class Cobegin(Stmt):
-    branches: tuple[Stmt, ...]
-    end: Pos  # of COEND
-
-
-@dataclass(frozen=True)
-class Program:
-    body: tuple[Stmt, ...]
-    end: Pos  # of the last character (the final ';'), (1, 1) when empty
 
 
 # ---- tree -> AST -------------------------------------------------------------------------
@@ -246,7 +103,9 @@ class _ToAst(Transformer):
         return Name(_pos(meta), self._src(meta), str(ch[0]))
 
     def call(self, meta, ch):
-        return Call(_pos(meta), self._src(meta), str(ch[0]), tuple(_drop(ch[1:])))
+        unit = str(ch[-1]) if isinstance(ch[-1], Token) and ch[-1].type == "UNIT" else None
+        args = _drop(ch[1:-1] if unit else ch[1:])
+        return Call(_pos(meta), self._src(meta), str(ch[0]), tuple(args), unit)
 
     def binop(self, meta, ch):
         left, op, right = ch
@@ -269,6 +128,9 @@ class _ToAst(Transformer):
     def scalar_decl(self, meta, ch):
         return ScalarDecl(_pos(meta), tuple(_drop(ch)))
 
+    def value_decl(self, meta, ch):
+        return ValueDecl(_pos(meta), str(ch[0]).lower(), tuple(_drop(ch)))
+
     def every(self, meta, ch):
         return ("every", ch[1])
 
@@ -288,6 +150,12 @@ class _ToAst(Transformer):
         return Switch(_pos(meta), _ident(ch[1]), False)
 
     # motions
+    def frame_name(self, meta, ch):
+        return ((Name(_pos(meta), self._src(meta), str(ch[0])),), _pos(meta))
+
+    def frame_goal(self, meta, ch):
+        return ((ch[0],), _pos(meta))
+
     def goal(self, meta, ch):
         return (tuple(_drop(ch)), _pos(ch[0]))
 
@@ -303,6 +171,17 @@ class _ToAst(Transformer):
 
     def via(self, meta, ch):
         return ch[1]
+
+    def with_approach(self, meta, ch):
+        return self._deproach(meta, ch, True)
+
+    def with_departure(self, meta, ch):
+        return self._deproach(meta, ch, False)
+
+    def _deproach(self, meta, ch, approach: bool) -> Deproach:
+        rest = _drop(ch)
+        where = rest[1][1] if len(rest) > 1 else None
+        return Deproach(approach, rest[0], where, _pos(meta))
 
     def with_duration(self, meta, ch):
         return WithDuration(ch[-1], _pos(meta))

@@ -19,7 +19,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from hal_hil.language.syntax import Bin, Call, CompileError, Expr, Name, Num, Pos, Unary
+from hal_hil.language import geometry
+from hal_hil.language.syntax import CompileError
+from hal_hil.language.tree import Bin, Call, Expr, Name, Num, Pos, Unary
 from hal_hil.runtime.expressions import FUNCTIONS, JOINT_FUNCTIONS, ProgramError, evaluate
 
 Dim = tuple[int, int, int, int]  # exponents of angle, length, time, force
@@ -113,6 +115,7 @@ class Val:
     dim: Dim
     const: float | None = None
     shown: str | None = None
+    kind: str = "scalar"  # or "vector", "rot", "frame" (hal_hil.language.geometry)
 
 
 class JointLike(Protocol):
@@ -156,8 +159,19 @@ class ExpressionChecker:
         """The index of a declared event (the compiler's)."""
         raise NotImplementedError
 
+    def value_kind(self, name: str) -> str:
+        """A variable's kind: "scalar" unless declared FRAME, VECTOR or ROT."""
+        return "scalar"
+
+    def number(self, v: Val, e: Expr, what: str) -> Val:
+        """``v`` if it is a number (not a vector, rotation or frame)."""
+        if v.kind != "scalar":
+            raise self.err(e.pos, f"{what} must be a number, got {geometry.kind_name(v)} "
+                                  f"({e.text})")
+        return v
+
     def time(self, e: Expr, what: str = "a DURATION", zero: bool = False) -> Val:
-        v = self.expr(e)
+        v = self.number(self.expr(e), e, what)
         if v.dim != TIME:
             raise self.err(e.pos, f"{what} must be a time, got {dim_name(v.dim)} ({e.text})")
         if v.const is not None and (v.const < 0 or (v.const == 0 and not zero)):
@@ -166,7 +180,7 @@ class ExpressionChecker:
         return v
 
     def condition(self, e: Expr) -> Val:
-        v = self.expr(e)
+        v = self.number(self.expr(e), e, "a condition")
         if v.dim != NONE:
             raise self.err(e.pos, f"a condition must be a comparison or a dimensionless "
                                   f"number, got {dim_name(v.dim)} ({e.text})")
@@ -190,12 +204,15 @@ class ExpressionChecker:
             return Val(("num", e.value * factor), dim, e.value * factor, shown)
         if isinstance(e, Name):
             name, dim = self.variable(e)
-            return Val(("var", name), dim)
+            return Val(("var", name), dim, kind=self.value_kind(name))
         if isinstance(e, Unary):
             v = self.expr(e.operand)
             if e.op == "NOT":
                 self.truth(v, e.operand, "NOT")
                 return self.fold(("not", v.tree), [v], NONE, None, e.pos)
+            if v.kind == "vector":
+                return Val(("neg", v.tree), v.dim, kind="vector")
+            self.number(v, e.operand, "what unary '-' negates")
             return self.fold(("neg", v.tree), [v], v.dim, v.shown, e.pos)
         if isinstance(e, Bin):
             return self.binary(e)
@@ -204,11 +221,13 @@ class ExpressionChecker:
         raise self.err(e.pos, "a string can only be PRINTed")
 
     def truth(self, v: Val, e: Expr, op: str) -> None:
-        if v.dim != NONE:
+        if v.dim != NONE or v.kind != "scalar":
             raise self.err(e.pos, f"{op} needs truth values, got {dim_name(v.dim)} ({e.text})")
 
     def binary(self, e: Bin) -> Val:
         a, b = self.expr(e.left), self.expr(e.right)
+        if a.kind != "scalar" or b.kind != "scalar":
+            return geometry.binary(self, e, a, b)
         da, db = dim_name(a.dim), dim_name(b.dim)
         ta, tb = e.left.text, e.right.text
         op, shown = e.op, None
@@ -232,7 +251,13 @@ class ExpressionChecker:
         return self.fold(("bin", op, a.tree, b.tree), [a, b], dim, shown, e.op_pos)
 
     def call(self, e: Call) -> Val:
+        v = self.plain_call(e)
+        return v if e.unit is None else geometry.scaled(self, e, v)
+
+    def plain_call(self, e: Call) -> Val:
         fn, args = e.name.upper(), e.args
+        if fn in geometry.FUNCTIONS:
+            return geometry.call(self, e)
         if fn in JOINT_FUNCTIONS:
             if len(args) != 1 or not isinstance(args[0], Name):
                 raise self.err(e.pos, f"{fn} takes one joint, as in {fn}(j1_waist)")
@@ -250,13 +275,14 @@ class ExpressionChecker:
                 raise self.err(e.pos, "TIME takes no arguments: TIME()")
             return Val(("call", "TIME", ()), TIME)
         if fn not in FUNCTIONS:
-            names = ", ".join((*JOINT_FUNCTIONS, "TIME", "SIGNALS", *FUNCTIONS))
+            names = ", ".join((*JOINT_FUNCTIONS, "TIME", "SIGNALS", *FUNCTIONS,
+                               *geometry.FUNCTIONS))
             raise self.err(e.pos, f"unknown function '{e.name}' (the functions are {names})")
         arity = FUNCTIONS[fn][0]
         if len(args) != arity:
             raise self.err(e.pos, f"{fn} takes {arity} argument{'s' * (arity != 1)}, "
                                   f"got {len(args)}")
-        vals = [self.expr(a) for a in args]
+        vals = [self.number(self.expr(a), a, f"{fn}'s argument") for a in args]
         if arity == 2 and vals[0].dim != vals[1].dim:
             raise self.err(e.pos, f"{fn} of {dim_name(vals[0].dim)} ({args[0].text}) and "
                                   f"{dim_name(vals[1].dim)} ({args[1].text})")

@@ -67,12 +67,26 @@ class Instr:
 
 @dataclass(frozen=True)
 class ViaSpec:
-    """One via (or the goal, the last one): a position per joint of the move's group, the
-    segment's duration in seconds (None: the move's duration shared out), THEN code label."""
+    """One via (or the goal, the last one): a position per joint of the move's group (or, in
+    a move to frames, one frame expression), the segment's duration in seconds (None: the
+    move's duration shared out), THEN code label; for a frame its id (``Code.frames``, the
+    location segments' frame word) and its source text (refusals name it)."""
 
     goal: tuple[Expr, ...]
     duration: Expr | None = None
     then: str | None = None
+    pos: Pos = (0, 0)
+    frame: int = 0
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class DeproachSpec:
+    """WITH APPROACH or WITH DEPARTURE: a distance (m) along the tool axis and the duration
+    of its own segment (None: shared out of the move's)."""
+
+    distance: Expr
+    duration: Expr | None = None
     pos: Pos = (0, 0)
 
 
@@ -85,6 +99,18 @@ class MoveSpec:
     vias: tuple[ViaSpec, ...]
     duration: Expr | None = None
     pos: Pos = (0, 0)
+    to_frames: bool = False  # the vias are frames: prepare move solves them (issue 12)
+    departure: DeproachSpec | None = None
+    approach: DeproachSpec | None = None
+
+    def segments(self) -> tuple[ViaSpec | DeproachSpec, ...]:
+        """What gives each segment of the GO table its duration, in the table's order (what
+        a WITH DURATION is shared out over): the departure (start to the departure point),
+        each via (the segment ending there), the goal (the segment ending at the goal, or at
+        the approach point when there is one) and the approach (approach point to goal)."""
+        head = (self.departure,) if self.departure else ()
+        tail = (self.approach,) if self.approach else ()
+        return (*head, *self.vias, *tail)
 
 
 @dataclass(frozen=True)
@@ -111,7 +137,8 @@ class Code:
     monitors: list[MonitorSpec] = field(default_factory=list)
     events: list[str] = field(default_factory=list)
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> joint names
-    variables: dict[str, float] = field(default_factory=dict)  # name -> initial value
+    variables: dict[str, Any] = field(default_factory=dict)  # name -> initial value
+    frames: list[str] = field(default_factory=list)  # frame id - 1 -> its source text
     source: str = "<built>"
     entry: int = 0
 
@@ -131,6 +158,8 @@ def show_expr(x: Expr) -> str:
         return f"{x[1]:g}"
     if kind == "str":
         return repr(x[1])
+    if kind == "vec":
+        return "(" + ", ".join(f"{v:g}" for v in x[1]) + ")"
     if kind in ("var", "joint"):
         return x[1]
     if kind == "event":
@@ -149,7 +178,11 @@ def show_expr(x: Expr) -> str:
 def _show_arg(code: Code, name: str, value: Any) -> str:
     if name == "move":
         spec = code.moves[value]
-        return f"move#{value} {spec.group} ({len(spec.vias)} vias)"
+        if not spec.to_frames:
+            return f"move#{value} {spec.group} ({len(spec.vias)} vias)"
+        extra = "".join(f", {w}" for w, d in (("departure", spec.departure),
+                                              ("approach", spec.approach)) if d)
+        return f"move#{value} {spec.group} to frames ({len(spec.vias)} vias{extra})"
     if name == "monitor":
         return f"monitor#{value} {code.monitors[value].name}"
     if name == "event":
@@ -217,7 +250,13 @@ class Builder:
         self.code.monitors.append(spec)
         return len(self.code.monitors) - 1
 
-    def variable(self, name: str, initial: float = 0.0) -> str:
+    def frame(self, text: str) -> int:
+        """The id of a frame (its source text), 1 up: the location segments' frame word."""
+        if text not in self.code.frames:
+            self.code.frames.append(text)
+        return self.code.frames.index(text) + 1
+
+    def variable(self, name: str, initial: Any = 0.0) -> str:
         self.code.variables.setdefault(name, initial)
         return name
 

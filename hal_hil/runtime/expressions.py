@@ -12,6 +12,11 @@ Forms (values in SI units: rad or m, s, N m; a condition is a number, 0 false, e
   began, ``SIGNALS(e)`` signals of event e not yet taken by a WAIT (its argument
   ``("event", index)``: a monitor can watch for an event without taking it), ``ABS(x)``,
   ``MIN(a, b)``, ``MAX(a, b)``.
+* frames (issue 12): ``("vec", (x, y, z))`` a constant vector (the axes X, Y, Z);
+  ``FRAME(r, v)``, ``ROT(axis, angle)``, ``VECTOR(x, y, z)``, ``INV(f)``, ``POS(f)``,
+  ``ORIENT(f)``, ``NORM(v)`` (``GEOMETRY``). At run time a vector is a numpy array of 3, a
+  rotation or a frame a :class:`~hal_hil.frames.Frame` (a rotation's translation is zero), so
+  ``*`` composes frames and maps a vector through one, ``f + v`` shifts a frame.
 
 Evaluation is pure: everything outside the tree comes from the :class:`Environment`.
 """
@@ -20,8 +25,11 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
+import numpy as np
+
+from hal_hil.frames import Frame, rot
 from hal_hil.runtime.code import Expr
 
 
@@ -41,6 +49,15 @@ class Environment(Protocol):
 
 JOINT_FUNCTIONS = ("THETA", "VELOCITY", "TORQUE", "ERROR")
 FUNCTIONS = {"ABS": (1, abs), "MIN": (2, min), "MAX": (2, max)}
+GEOMETRY: dict[str, tuple[int, Callable]] = {
+    "FRAME": (2, lambda r, v: Frame(r.rotation, v)),
+    "ROT": (2, lambda axis, angle: Frame(rot(axis, angle))),
+    "VECTOR": (3, lambda x, y, z: np.array((x, y, z), dtype=float)),
+    "INV": (1, lambda f: ~f),
+    "POS": (1, lambda f: f.position.copy()),
+    "ORIENT": (1, lambda f: Frame(f.rotation)),
+    "NORM": (1, lambda v: float(np.linalg.norm(v))),
+}
 _BIN: dict[str, Callable[[float, float], float]] = {
     "+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv,
     "<": lambda a, b: float(a < b), "<=": lambda a, b: float(a <= b),
@@ -49,7 +66,8 @@ _BIN: dict[str, Callable[[float, float], float]] = {
 }
 
 
-def evaluate(x: Expr, env: Environment) -> float | str:
+def evaluate(x: Expr, env: Environment) -> Any:
+    """A number (a truth value is one), a string, a vector or a frame."""
     kind = x[0]
     if kind == "num":
         return x[1]
@@ -71,6 +89,8 @@ def evaluate(x: Expr, env: Environment) -> float | str:
         return float(not evaluate(x[1], env))
     if kind == "str":
         return x[1]
+    if kind == "vec":
+        return np.array(x[1], dtype=float)
     if kind == "call":
         name, args = x[1], x[2]
         if name in JOINT_FUNCTIONS:
@@ -79,7 +99,7 @@ def evaluate(x: Expr, env: Environment) -> float | str:
             return env.now()
         if name == "SIGNALS":
             return float(env.signals(args[0][1]))
-        arity, fn = FUNCTIONS[name]
+        arity, fn = FUNCTIONS[name] if name in FUNCTIONS else GEOMETRY[name]
         if len(args) != arity:
             raise ProgramError(f"{name} takes {arity} argument{'s' * (arity > 1)}")
         return fn(*(evaluate(a, env) for a in args))

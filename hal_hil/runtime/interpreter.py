@@ -10,8 +10,9 @@ waits would hold the arm's host forever: after ``budget`` instructions in one tu
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Any, Protocol
 
+from hal_hil.frames import text as value_text
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.expressions import Environment, ProgramError, evaluate, truth
 from hal_hil.runtime.scheduler import ENABLE, Onid, Process, Scheduler, SchedulerError
@@ -45,7 +46,7 @@ class Interpreter:
         self.sched = scheduler
         self.machine = machine
         self.onids = onids
-        self.variables: dict[str, float] = dict(code.variables)
+        self.variables: dict[str, Any] = dict(code.variables)  # numbers, vectors, frames
         self.executed = 0  # instructions, all turns
 
     def run(self, p: Process) -> str:
@@ -73,7 +74,7 @@ class Interpreter:
                     if not truth(a[0], m):
                         p.pc = code.labels[a[1]]
                 elif op == "PRINT":
-                    m.print(" ".join(_text(evaluate(x, m)) for x in a[0]))
+                    m.print(" ".join(value_text(evaluate(x, m)) for x in a[0]))
                 elif op == "PREPARE_MOVE":
                     m.prepare_move(a[0], p)
                 elif op == "START_MOVE":
@@ -119,14 +120,10 @@ class Interpreter:
                 raise ProgramError(f"{code.where(pc)}: {exc}") from None
 
     # the machine's variables, for expressions
-    def variable(self, name: str) -> float:
+    def variable(self, name: str) -> Any:
         try:
             return self.variables[name]
         except KeyError:
             raise ProgramError(f"variable {name} has no value") from None
 
 
-def _text(v: float | str) -> str:
-    if isinstance(v, str):
-        return v
-    return f"{v:.6g}"

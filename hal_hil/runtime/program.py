@@ -31,11 +31,12 @@ from hal_hil.drives import TORQUE_ACTUAL
 from hal_hil.joint_drivers import ERROR, STOPPED, MoveError, status_text
 from hal_hil.motion import Device, MotionRuntime, Move
 from hal_hil.runtime.code import Code
-from hal_hil.runtime.expressions import ProgramError, evaluate
+from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
+from hal_hil.runtime.prepare import FramePlanner, joint_table
 from hal_hil.runtime.scheduler import DEPENDENT_WAIT, EVENT_WAIT, Onid, Process, Scheduler
-from hal_hil.trajectory import GoTable, TrajectoryError, Via
+from hal_hil.trajectory import TrajectoryError
 
 
 @dataclass(eq=False)
@@ -47,6 +48,7 @@ class Running:
     group: str
     via_times: list[float]  # s from the start, cumulative
     thens: list[str | None]  # label per via
+    move: Move  # what prepare move made of it (its GO table: the vias in joint values)
     fired: set[int] = field(default_factory=set)
     terminating: bool = False
     then_at: dict[int, float] = field(default_factory=dict)  # via -> clock time its THEN ran
@@ -96,6 +98,7 @@ class ProgramRuntime:
         self._checked = 0  # the last SYNC whose feedback the monitors were checked on
         self._ending: dict[int, int] = {}  # mover pid -> its devices ended, not yet drained
         self._check_feedback_mapped()
+        self.frames = self._frame_planner()
         m.on_sync.append(self._servo_level)
         m.on_feedback.append(self._check_monitors)
 
@@ -115,6 +118,21 @@ class ProgramRuntime:
                         f"{code.source}:{line}:{col}: TORQUE({name}): {name}'s drive does not "
                         "report its actual "
                         "torque 0x6077 (map it: the joint's drive profile, pdo: tpdo2)")
+
+    def _frame_planner(self) -> FramePlanner | None:
+        """For a program that moves to frames: the arm's kinematics, from the robot config's
+        model, and its constant frames checked reachable before anything moves."""
+        to_frames = [mv for mv in self.code.moves if mv.to_frames]
+        if not to_frames:
+            return None
+        model = self.master.cfg.model
+        if model is None:
+            line, col = to_frames[0].pos
+            raise ProgramError(f"{self.code.source}:{line}:{col}: a move to a frame needs "
+                               "the arm's kinematics: the robot config has no model:")
+        planner = FramePlanner(model, self.motion.names)
+        planner.check_reachable(self.code)
+        return planner
 
     # ---- the environment of expressions -------------------------------------------------------
     def variable(self, name: str) -> float:
@@ -158,37 +176,22 @@ class ProgramRuntime:
         raise ProgramError(f"no group or joint {name}")
 
     def prepare_move(self, move: int, p: Process) -> None:
-        """From where the arm is now, with the via expressions' values now."""
+        """From where the arm is now, with the via expressions' values now (frames solved
+        for joint values now: ``hal_hil.runtime.prepare``)."""
         spec = self.code.moves[move]
         group = self._group(spec.group)
         here = self.motion.positions()
-        durations = [None if v.duration is None else float(evaluate(v.duration, self))
-                     for v in spec.vias]
-        if any(x is None for x in durations):
-            total = None if spec.duration is None else float(evaluate(spec.duration, self))
-            if total is None:
-                raise ProgramError("a move needs a DURATION")
-            given = sum(x for x in durations if x is not None)
-            share = (total - given) / sum(1 for x in durations if x is None)
-            if share <= 0:
-                raise ProgramError(f"DURATION {total:g} s leaves no time for the vias "
-                                   "without one")
-            durations = [share if x is None else x for x in durations]
-        vias, times, thens, t = [], [], [], 0.0
-        for i, (v, dur) in enumerate(zip(spec.vias, durations, strict=True)):
-            pos = list(here)
-            for name, x in zip(group, v.goal, strict=True):
-                pos[self.joint_index[name]] = float(evaluate(x, self))
-            vias.append(Via(tuple(pos), max(1, round(dur * 1000)), i + 1))
-            t += dur
-            times.append(t)
-            thens.append(v.then)
+        if spec.to_frames:
+            assert self.frames is not None  # (made in __init__ for a program with any)
+            ready = self.frames.table(spec, here, self)
+        else:
+            ready = joint_table(spec, group, self.joint_index, here, self)
         mask = sum(1 << self.joint_index[n] for n in group)
         try:
-            prepared = self.motion.prepare_move(GoTable(tuple(here), tuple(vias)), mask)
+            prepared = self.motion.prepare_move(ready.table, mask)
         except (MoveError, TrajectoryError) as exc:
             raise ProgramError(str(exc)) from None
-        self.prepared[move] = (prepared, mask, times, thens)
+        self.prepared[move] = (prepared, mask, ready.times, ready.thens)
 
     def start_move(self, move: int, p: Process) -> None:
         if move not in self.prepared:
@@ -200,7 +203,7 @@ class ProgramRuntime:
         except MoveError as exc:
             raise ProgramError(str(exc)) from None
         record = self.sched.adopt(p)
-        run = Running(device, record, group, times, thens)
+        run = Running(device, record, group, times, thens, prepared)
         self.running.append(run)
         self.history.append(run)
 
