@@ -19,7 +19,7 @@ MONITOR_TABLE, MONITORS_ENABLED, MONITORS_TRIPPED = 0x2800, 0x2810, 0x2811
 EMCY_TRIPPED = 0xFF20  # + the monitor's number
 QUANTITIES = {"position": 0x6064, "velocity": 0x606C, "torque": 0x6077,
               "following_error": 0x60F4}
-COMPARISONS = {">": 1, "<": 2, "abs>": 3}
+COMPARISONS = {">": 1, "<": 2, "abs>": 3}  # (the drive's: above, below, magnitude above)
 ACTIONS = {"report": 0, "halt": 1, "quick_stop": 2}
 
 
@@ -32,6 +32,14 @@ def _drive_units(link: JointLink, quantity: str, value: float) -> int:
 def arm(link: JointLink, n: int, quantity: str, comparison: str, threshold: float,
         action: str = "quick_stop") -> None:
     """Define monitor ``n`` on ``link``'s drive and enable it (0x2810 bit ``n``)."""
+    define(link, n, quantity, comparison, threshold, action)
+    enable(link, n)
+
+
+def define(link: JointLink, n: int, quantity: str, comparison: str, threshold: float,
+           action: str = "quick_stop") -> None:
+    """Define monitor ``n`` on ``link``'s drive, left disabled (a definition is refused
+    while the monitor is enabled, so an enabled one is disabled first)."""
     who = drive_sdo.who(link)
     if not 0 <= n < link.caps.hardware_monitors:
         raise MasterError(f"{who} has no hardware monitor {n} (its EDS lists "
@@ -50,7 +58,13 @@ def arm(link: JointLink, n: int, quantity: str, comparison: str, threshold: floa
     drive_sdo.write(link, index, 2, COMPARISONS[comparison])
     drive_sdo.write(link, index, 3, _drive_units(link, quantity, threshold))
     drive_sdo.write(link, index, 4, ACTIONS[action])
-    drive_sdo.write(link, MONITORS_ENABLED, 0, enabled | (1 << n))
+
+
+def enable(link: JointLink, n: int) -> None:
+    """Set monitor ``n``'s enabled bit (the seed: if already on, nothing)."""
+    enabled = int(drive_sdo.read(link, MONITORS_ENABLED))
+    if not enabled & (1 << n):
+        drive_sdo.write(link, MONITORS_ENABLED, 0, enabled | (1 << n))
 
 
 def disarm(link: JointLink, n: int) -> None:

@@ -18,7 +18,7 @@ The joints are moved by the drivers of ``joint_drivers`` (CSP or segment tables,
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from hal_hil import cia402, drive_monitors
@@ -132,6 +132,9 @@ class MotionRuntime:
             DRIVERS[jc.mode](master, master.joints[jc.node_id]) for jc in master.cfg.joints]
         self._index = {d: i for i, d in enumerate(self.drivers)}  # driver -> its joint
         self.devices: list[Device] = []  # started and not yet terminated, disjoint joints
+        # asked first about each EMCY: True when it is a hardware monitor's trip that a
+        # program armed and takes as its monitor firing (hal_hil.runtime.drive_armed)
+        self.on_trip: Callable[[JointLink, int], bool] | None = None
         master.on_sync.append(self._on_sync)
         master.on_emcy = self._on_emcy
         master.on_lost = self._on_lost
@@ -218,6 +221,8 @@ class MotionRuntime:
 
     def _on_emcy(self, link: JointLink, code: int) -> None:
         logger.warning("node %d (%s): EMCY 0x%04X", link.cfg.node_id, link.cfg.name, code)
+        if self.on_trip is not None and self.on_trip(link, code):
+            return  # a hardware monitor a program armed: it fires, the device does not fail
         n = drive_monitors.trip_number(code)
         self._fail(link, f"EMCY 0x{code:04X} from {link.cfg.name}" if n is None else
                    f"hardware monitor {n} of {link.cfg.name} tripped (EMCY 0x{code:04X})")

@@ -262,9 +262,11 @@ def test_torque_of_a_drive_that_does_not_report_it_is_refused_before_anything_mo
     with EmbeddedRobot() as robot, MotionRuntime.running(robot.master) as rt:
         from hal_hil.language import compile_program
 
+        # (a condition the drive cannot check itself: the host reads the torque; the simple
+        # ABS(TORQUE(j2_shoulder)) > 40 N*m the drive checks: tests/test_language_monitors.py)
         code = compile_program("MOVE j1_waist TO (10 deg) WITH DURATION = 1 s\n"
-                               "  ON ABS(TORQUE(j2_shoulder)) > 40 N*m DO STOP;\n",
-                               "t.al", robot.config.joints)
+                               "  ON ABS(TORQUE(j2_shoulder)) > 40 N*m AND TIME() > 0.1 s "
+                               "DO STOP;\n", "t.al", robot.config.joints)
         with pytest.raises(ProgramError, match=r"^t.al:2:3: TORQUE\(j2_shoulder\): "
                                                r"j2_shoulder's drive does not report"):
             ProgramRuntime(code, rt)

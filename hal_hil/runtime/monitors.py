@@ -13,9 +13,10 @@ its limit when the move starts stops at once. This is the seed's check-then-act,
 opposite of KRL's edge rule, under which a condition already true when the interrupt is switched
 on never fires. The first check is at the first SYNC after enabling.
 
-Hardware monitors (armed on the drives, checked by the firmware) and a force sensor fit the same
-record: ``MonitorSpec.condition`` then names a drive-side test and ``start`` arms it instead of
-scheduling a host-side check.
+A monitor a drive checks (``hardware``: ``hal_hil.runtime.drive_armed``) keeps its record here
+but is never evaluated by the host: its drive's trip report calls :meth:`Monitors.trip`, which
+fires it as a check would; a kill dismisses it as any other, and ``released`` tells the caller
+to clear the drive's enabled bit (after a trip as well).
 """
 
 from __future__ import annotations
@@ -46,8 +47,12 @@ class Monitors:
 
     def __init__(self, specs: list[MonitorSpec], period_s: float,
                  fire: Callable[[Watch], None],
-                 failed: Callable[[Watch, str], None] | None = None) -> None:
+                 failed: Callable[[Watch, str], None] | None = None,
+                 hardware: frozenset[int] = frozenset(),
+                 released: Callable[[Watch], None] | None = None) -> None:
         self.failed = failed
+        self.hardware = hardware  # the monitors the drives check
+        self.released = released or (lambda w: None)
         self.onids = [Onid(i) for i in range(len(specs))]
         self.specs = specs
         self.period_s = period_s
@@ -75,6 +80,11 @@ class Monitors:
             if w.onid.status & KILL:  # disabled: clear and dismiss
                 w.onid.status &= ~(KILL | ENABLE)
                 del self.scheduled[opc]
+                if opc in self.hardware:
+                    self.released(w)
+                continue
+            if opc in self.hardware:  # its drive checks it: a trip calls trip()
+                w.due = now + self.period_s
                 continue
             self.checks += 1
             self.checked[opc] += 1
@@ -94,6 +104,19 @@ class Monitors:
                 self.fire(w)
             else:
                 w.due = now + (w.spec.every_s or self.period_s)
+
+    def trip(self, opc: int) -> bool:
+        """A drive reports monitor ``opc`` tripped: fire it now if it is going (False: it is
+        not, and was not the program's to trip)."""
+        w = self.scheduled.get(opc)
+        if w is None or w.onid.status & KILL:
+            return False
+        w.onid.status &= ~ENABLE
+        del self.scheduled[opc]
+        self.fired[opc] += 1
+        self.fire(w)
+        self.released(w)
+        return True
 
     def active(self) -> bool:
         return bool(self.scheduled)

@@ -27,14 +27,15 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 from hal_hil.clock import HostTimeoutError
-from hal_hil.drives import TORQUE_ACTUAL
 from hal_hil.joint_drivers import ERROR, STOPPED, MoveError, status_text
 from hal_hil.motion import Device, MotionRuntime, Move
+from hal_hil.runtime.checks import check_feedback_mapped, frame_planner
 from hal_hil.runtime.code import Code
+from hal_hil.runtime.drive_armed import DriveArmed
 from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
-from hal_hil.runtime.prepare import FramePlanner, joint_table
+from hal_hil.runtime.prepare import joint_table
 from hal_hil.runtime.scheduler import DEPENDENT_WAIT, EVENT_WAIT, Onid, Process, Scheduler
 from hal_hil.trajectory import TrajectoryError
 
@@ -82,7 +83,8 @@ class ProgramRuntime:
         self.out = out
         self.sched = Scheduler(on_start=self._start_monitor)
         self.monitors = Monitors(code.monitors, self.period_s, self._fired,
-                                 self._monitor_failed)
+                                 self._monitor_failed,
+                                 released=lambda w: self.posted.append(("disarm", w)))
         self.interp = Interpreter(code, self.sched, self, self.monitors.onids)
         self.posted: deque[tuple] = deque()  # servo level -> interpreter level, in order
         self.running: list[Running] = []
@@ -97,42 +99,15 @@ class ProgramRuntime:
         self.joint_index = {n: i for i, n in enumerate(motion.names)}
         self._checked = 0  # the last SYNC whose feedback the monitors were checked on
         self._ending: dict[int, int] = {}  # mover pid -> its devices ended, not yet drained
-        self._check_feedback_mapped()
-        self.frames = self._frame_planner()
+        links = {n: d.link for n, d in zip(motion.names, motion.drivers, strict=True)}
+        self.drive_armed = DriveArmed(code.monitors, links, lambda t: self._note("monitor", t))
+        check_feedback_mapped(code, links, skip=frozenset(self.drive_armed.slots))
+        self.frames = frame_planner(code, m.cfg.model, motion.names)
+        self.drive_armed.define()
+        self.monitors.hardware = frozenset(self.drive_armed.slots)
+        motion.on_trip = self._on_trip
         m.on_sync.append(self._servo_level)
         m.on_feedback.append(self._check_monitors)
-
-    def _check_feedback_mapped(self) -> None:
-        """Before anything moves: TORQUE(j) needs j's drive to report 0x6077 in a TPDO (the
-        layout the master configures); refuse the program at the first place that asks."""
-        code = self.code
-        places = [(ins.pos, a) for ins in code.instructions for a in ins.args]
-        places += [(m.pos, m.condition) for m in code.monitors]
-        places += [(v.pos, (v.goal, v.duration)) for mv in code.moves for v in mv.vias]
-        for (line, col), value in sorted(places, key=lambda x: x[0]):
-            for name in _torque_joints(value):
-                link = self.motion.drivers[self.joint_index[name]].link
-                if not any(e.index == TORQUE_ACTUAL for p in link.layout.tpdos.values()
-                           for e in p.entries):
-                    raise ProgramError(
-                        f"{code.source}:{line}:{col}: TORQUE({name}): {name}'s drive does not "
-                        "report its actual "
-                        "torque 0x6077 (map it: the joint's drive profile, pdo: tpdo2)")
-
-    def _frame_planner(self) -> FramePlanner | None:
-        """For a program that moves to frames: the arm's kinematics, from the robot config's
-        model, and its constant frames checked reachable before anything moves."""
-        to_frames = [mv for mv in self.code.moves if mv.to_frames]
-        if not to_frames:
-            return None
-        model = self.master.cfg.model
-        if model is None:
-            line, col = to_frames[0].pos
-            raise ProgramError(f"{self.code.source}:{line}:{col}: a move to a frame needs "
-                               "the arm's kinematics: the robot config has no model:")
-        planner = FramePlanner(model, self.motion.names)
-        planner.check_reachable(self.code)
-        return planner
 
     # ---- the environment of expressions -------------------------------------------------------
     def variable(self, name: str) -> float:
@@ -233,6 +208,17 @@ class ProgramRuntime:
     def _start_monitor(self, onid: Onid) -> None:
         with self._lock:
             self.monitors.start(onid)
+        if onid.opc in self.drive_armed.slots:  # its drive checks it: set its enabled bit
+            self.drive_armed.arm(onid.opc)  # (SDO, here at interpreter level, not under the lock)
+
+    def _on_trip(self, link, code: int) -> bool:
+        """An EMCY: if it is a drive's trip of a monitor of this program that is going, the
+        monitor fires (its STOP, then its conclusion) instead of the device failing."""
+        k = self.drive_armed.owner(link, code)
+        if k is None:
+            return False
+        with self._lock:
+            return self.monitors.trip(k)
 
     def _note(self, kind: str, text: str, at: float | None = None) -> None:
         """Logged and said with the program time it happened at (default: now)."""
@@ -369,6 +355,8 @@ class ProgramRuntime:
                 if mom is not None and mom.pid in self._ending:
                     self._ending[mom.pid] -= 1
                 self.sched.terminate(item[1].record)
+            elif kind == "disarm":  # a monitor its drive checked is done: clear its bit
+                self.drive_armed.disarm(item[1].onid.opc)
             elif kind == "error":
                 raise ProgramError(item[1])
             elif kind == "resume":
@@ -396,8 +384,9 @@ class ProgramRuntime:
         m = self.monitors
         for opc, spec in enumerate(self.code.monitors):  # what each monitor did, said once
             if not m.fired[opc]:
-                self._note("monitor", f"monitor {spec.name} never fired ({m.checked[opc]} "
-                           f"check{'s' * (m.checked[opc] != 1)})")
+                how = ("checked by its drive" if opc in m.hardware else
+                       f"{m.checked[opc]} check{'s' * (m.checked[opc] != 1)}")
+                self._note("monitor", f"monitor {spec.name} never fired ({how})")
 
     def _run(self, root: Process, deadline: float, timeout_s: float) -> None:
         while True:
@@ -436,17 +425,3 @@ class ProgramRuntime:
         if self.posted or self.running or self.timers or self.monitors.active():
             return
         raise ProgramError(f"{self.code.source}: deadlock: {self._waiting()}")
-
-
-def _torque_joints(value: object) -> list[str]:
-    """The joints whose TORQUE an expression (or a nest of tuples of them) reads."""
-    out: list[str] = []
-    if isinstance(value, tuple):
-        if len(value) == 3 and value[0] == "call" and value[1] == "TORQUE":
-            out += [a[1] for a in value[2] if isinstance(a, tuple) and a[:1] == ("joint",)]
-        for v in value:
-            out += _torque_joints(v)
-    elif isinstance(value, list):
-        for v in value:
-            out += _torque_joints(v)
-    return out
