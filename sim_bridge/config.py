@@ -3,7 +3,9 @@
 Every error names the file, the key and the reason (``ConfigError``), so ``hal-sim`` can say in
 one line what is wrong. See ``configs/stanford_arm.yaml`` for the keys (and
 ``configs/stanford_arm_obstacle.yaml`` for ``obstacles:``, static boxes the plant adds to the
-model so that a guarded move has something to run into).
+model so that a guarded move has something to run into; ``configs/stanford_arm_hand.yaml`` and
+docs/scene.md for ``objects:``, where the scene's free bodies start, and ``sensors:``, CANopen
+nodes on the rack that are not joints, e.g. a wrist force/torque sensor).
 """
 
 from __future__ import annotations
@@ -78,6 +80,32 @@ class Obstacle:
 
 
 @dataclass(frozen=True)
+class SceneObject:
+    """Where a free body of the model (a block) starts: position in m and orientation as a
+    unit quaternion (w, x, y, z), world frame. The body's shape and mass are the MJCF's; only
+    its pose is configuration, so that a program and the scene agree on where it is."""
+
+    name: str
+    pos: tuple[float, ...]
+    quat: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+
+
+SENSOR_KINDS = ("force_torque",)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """A CANopen node on the rack that is not a joint's drive: ``force_torque`` is a wrist
+    force/torque sensor (``firmware_model.ft_sensor.ForceTorqueNode``) measuring the wrench
+    of the model's force/torque sensor pair on ``site``."""
+
+    kind: str
+    node_id: int
+    site: str
+    name: str = ""
+
+
+@dataclass(frozen=True)
 class RackConfig:
     path: Path
     model: Path
@@ -89,6 +117,8 @@ class RackConfig:
     master_heartbeat_timeout_ms: int = 0
     joints: tuple[JointConfig, ...] = field(default_factory=tuple)
     obstacles: tuple[Obstacle, ...] = ()
+    objects: tuple[SceneObject, ...] = ()
+    sensors: tuple[SensorConfig, ...] = ()
 
 
 def _get(d: dict, key: str, where: str, path: Path, kind: type | tuple, default: Any = ...,
@@ -136,6 +166,22 @@ class _JointRanges:
 
         return mujoco.mj_name2id(self.model(), mujoco.mjtObj.mjOBJ_GEOM, name) >= 0
 
+    def has(self, kind: str, name: str) -> bool:
+        """Whether the model has a ``kind`` ("body", "site", ...) of that name."""
+        import mujoco
+
+        obj = getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}")
+        return mujoco.mj_name2id(self.model(), obj, name) >= 0
+
+    def is_free_body(self, name: str) -> bool:
+        """Whether body ``name``'s first joint is a free joint."""
+        import mujoco
+
+        m = self.model()
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+        j = int(m.body_jntadr[b])
+        return j >= 0 and int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE)
+
     def of(self, joint: str, key: str) -> tuple[float, float]:
         import mujoco
 
@@ -147,68 +193,6 @@ class _JointRanges:
             return -math.inf, math.inf
         lo, hi = m.jnt_range[jid]
         return float(lo), float(hi)
-
-
-def _vector(d: dict, key: str, where: str, path: Path, n: int, positive: bool = False
-            ) -> tuple[float, ...] | None:
-    """``d[key]`` as n finite numbers (None when absent)."""
-    if key not in d:
-        return None
-    v = d[key]
-    if not isinstance(v, list) or len(v) != n or not all(
-            isinstance(x, NUM) and not isinstance(x, bool) and math.isfinite(x) for x in v):
-        raise ConfigError(path, f"{where}{key}", f"must be a list of {n} numbers, got {v!r}")
-    if positive and not all(x > 0 for x in v):
-        raise ConfigError(path, f"{where}{key}", f"must all be positive, got {v!r}")
-    return tuple(float(x) for x in v)
-
-
-OBSTACLE_KEYS = ("name", "pos", "size", "euler", "quat")
-
-
-def _obstacles(raw: dict, path: Path, model: _JointRanges) -> tuple[Obstacle, ...]:
-    """``obstacles:``: a list of static boxes, each ``{name, pos, size, euler | quat}``."""
-    if raw.get("obstacles") is None:  # absent, or an empty ``obstacles:``
-        return ()
-    entries = _get(raw, "obstacles", "", path, list)
-    out: list[Obstacle] = []
-    for i, o in enumerate(entries):
-        w = f"obstacles[{i}]."
-        if not isinstance(o, dict):
-            raise ConfigError(path, f"obstacles[{i}]", f"must be a mapping, got {o!r}")
-        unknown = sorted(str(k) for k in o if k not in OBSTACLE_KEYS)
-        if unknown:
-            raise ConfigError(path, f"{w}{unknown[0]}",
-                              f"unknown key (expected {', '.join(OBSTACLE_KEYS)})")
-        name = _get(o, "name", w, path, str, check=lambda v: v.strip() != "",
-                    reason="must not be empty")
-        if any(ob.name == name for ob in out):
-            raise ConfigError(path, f"{w}name", f"obstacle {name!r} is named twice")
-        if model.has_geom(name):
-            raise ConfigError(path, f"{w}name",
-                              f"{name!r} is already a geom of {model.model_path.name}")
-        pos = _vector(o, "pos", w, path, 3)
-        size = _vector(o, "size", w, path, 3, positive=True)
-        if pos is None or size is None:
-            raise ConfigError(path, f"{w}{'pos' if pos is None else 'size'}", "missing")
-        euler, quat = _vector(o, "euler", w, path, 3), _vector(o, "quat", w, path, 4)
-        if euler is not None and quat is not None:
-            raise ConfigError(path, f"{w}quat", "give euler or quat, not both")
-        orientation = (1.0, 0.0, 0.0, 0.0)
-        if quat is not None:
-            norm = math.sqrt(sum(x * x for x in quat))
-            if norm < 1e-9:
-                raise ConfigError(path, f"{w}quat", f"must not be zero, got {list(quat)!r}")
-            orientation = tuple(x / norm for x in quat)
-        elif euler is not None:
-            import mujoco
-            import numpy as np
-
-            q = np.zeros(4)
-            mujoco.mju_euler2Quat(q, np.array(euler), "xyz")  # MuJoCo's default eulerseq
-            orientation = tuple(float(x) for x in q)
-        out.append(Obstacle(name, pos, size, orientation))
-    return tuple(out)
 
 
 # libyaml's parser where PyYAML has it (a rack's config in under a millisecond instead of
@@ -226,6 +210,9 @@ def _parse_yaml(text: str) -> object:
 
 
 def load_rack_config(path: str | Path) -> RackConfig:
+    # (here, not at the top: sim_bridge.scene_config builds on this module's helpers)
+    from sim_bridge.scene_config import objects, obstacles, sensors
+
     path = Path(path)
     try:
         raw = _parse_yaml(path.read_text())
@@ -313,4 +300,6 @@ def load_rack_config(path: str | Path) -> RackConfig:
     return RackConfig(path=path, model=model, servo_period_us=servo, bitrate=bitrate,
                       sync_period_us=sync, sync_timeout_periods=float(timeout),
                       master_node_id=master, master_heartbeat_timeout_ms=hb_timeout,
-                      joints=tuple(joints), obstacles=_obstacles(raw, path, ranges))
+                      joints=tuple(joints), obstacles=obstacles(raw, path, ranges),
+                      objects=objects(raw, path, ranges),
+                      sensors=sensors(raw, path, ranges, seen))

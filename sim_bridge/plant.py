@@ -12,6 +12,14 @@ Obstacles (a rack config's ``obstacles:``) are added to the model as static boxe
 when the plant loads, through MuJoCo's model-editing API (``MjSpec``), with the model's default
 class ``obstacle`` (its contact bits and softness): the MJCF on disk stays the arm alone, which
 is also what the host loads for its inverse dynamics.
+
+A scene (``configs/stanford_arm_hand.xml``, docs/scene.md) has more than the arm: a hand joint
+(a further drive, mapped by name like the others), joints no drive moves (the hand's coupled
+finger), free bodies (a block: 7 qpos, 6 dof, so every joint is addressed by its own
+``jnt_qposadr``/``jnt_dofadr``, never by its index). A rack config's ``objects:`` put free
+bodies at their initial poses; :meth:`MujocoPlant.wrench` reads a force/torque sensor pair
+(a wrist sensor node's measurement) and :meth:`MujocoPlant.body_pose` where a body is, for
+tests: the host never reads the simulator.
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ import mujoco
 import numpy as np
 
 from hal_hil.mujoco_timers import quiet_timers_where_clocks_are_slow
-from sim_bridge.config import Obstacle
+from sim_bridge.config import Obstacle, SceneObject
 
 quiet_timers_where_clocks_are_slow()  # User-Mode Linux: see hal_hil.mujoco_timers
 
@@ -68,12 +76,30 @@ def geom_label(model: mujoco.MjModel, geom: int) -> str:
     return model.geom(geom).name or model.body(model.geom_bodyid[geom]).name
 
 
-def contacts(model: mujoco.MjModel, data: mujoco.MjData) -> list[tuple[str, str, float]]:
-    """The active contacts: (the static geom's label, the other's, penetration depth in m)."""
+def contacts(model: mujoco.MjModel, data: mujoco.MjData, bodies: set[int] | None = None
+             ) -> list[tuple[str, str, float]]:
+    """The active contacts: (the static geom's label, the other's, penetration depth in m);
+    with ``bodies``, only the contacts of a geom of one of those bodies."""
     out = []
     for c in data.contact[:data.ncon]:
         g1, g2 = sorted((int(c.geom1), int(c.geom2)), key=lambda g: model.geom_bodyid[g])
+        if bodies is not None and int(model.geom_bodyid[g1]) not in bodies \
+                and int(model.geom_bodyid[g2]) not in bodies:
+            continue
         out.append((geom_label(model, g1), geom_label(model, g2), -float(c.dist)))
+    return out
+
+
+def moved_bodies(model: mujoco.MjModel, joint_ids: Sequence[int]) -> set[int]:
+    """The bodies that the given joints move: each joint's body and its whole subtree."""
+    tops = {int(model.jnt_bodyid[j]) for j in joint_ids}
+    out: set[int] = set()
+    for b in range(model.nbody):
+        a = b
+        while a > 0 and a not in tops:
+            a = int(model.body_parentid[a])
+        if a > 0:
+            out.add(b)
     return out
 
 
@@ -112,7 +138,8 @@ class MujocoJointPort:
 
 class MujocoPlant:
     def __init__(self, model_path: str | Path, joints: Sequence[JointSpec],
-                 obstacles: Sequence[Obstacle] = ()) -> None:
+                 obstacles: Sequence[Obstacle] = (),
+                 objects: Sequence[SceneObject] = ()) -> None:
         self.model = load_model(model_path, obstacles)
         self.data = mujoco.MjData(self.model)
         self.obstacles = tuple(obstacles)
@@ -145,11 +172,30 @@ class MujocoPlant:
         self.ports = [MujocoJointPort(self, i) for i in range(len(self.specs))]
         for jid, spec in zip(self.joint_ids, self.specs, strict=True):
             self.data.qpos[self.model.jnt_qposadr[jid]] = spec.initial_position
+        for ob in objects:
+            self._place(ob)
+        self._wrench_adr: dict[str, tuple[int, int]] = {}
         mujoco.mj_forward(self.model, self.data)
-        if self.data.ncon:  # an arm starting inside an obstacle would be thrown out of it
-            a, b, depth = max(contacts(self.model, self.data), key=lambda c: c[2])
+        # an arm starting inside an obstacle would be thrown out of it (a block resting on a
+        # table is a contact too, but of no body a joint moves)
+        touching = contacts(self.model, self.data, moved_bodies(self.model, self.joint_ids))
+        if touching:
+            a, b, depth = max(touching, key=lambda c: c[2])
             raise ValueError(f"{model_path}: {a} and {b} overlap by {depth * 1000:.1f} mm "
                              f"in the initial pose")
+
+    def _place(self, ob: SceneObject) -> None:
+        """A free body of the model at its configured initial pose (at rest)."""
+        m = self.model
+        bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, ob.name)
+        if bid < 0:
+            raise ValueError(f"object {ob.name!r}: no such body in the model")
+        jnt = int(m.body_jntadr[bid])
+        if jnt < 0 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError(f"object {ob.name!r}: the body has no free joint")
+        adr, dof = int(m.jnt_qposadr[jnt]), int(m.jnt_dofadr[jnt])
+        self.data.qpos[adr:adr + 7] = [*ob.pos, *ob.quat]
+        self.data.qvel[dof:dof + 6] = 0.0
 
     def is_prismatic(self, index: int) -> bool:
         return self.model.jnt_type[self.joint_ids[index]] == mujoco.mjtJoint.mjJNT_SLIDE
@@ -176,6 +222,51 @@ class MujocoPlant:
             mujoco.mj_step(self.model, self.data)
         else:
             mujoco.mj_step(self.model, self.data, nstep=n)
+
+    def wrench(self, name: str) -> tuple[float, float, float, float, float, float]:
+        """(Fx, Fy, Fz, Tx, Ty, Tz), N and N m, of a force/torque sensor pair: ``name`` is
+        the site both are on (``wrist_ft``) or the force sensor's name (``wrist_force``).
+
+        MuJoCo's convention: the force and torque that the site's body's parent exerts on the
+        body's subtree, about the site, in the site's frame (a hand held still pointing down,
+        site x down: Fx = -(hand + load) weight). As sampled at the last step (sensor data is
+        computed in ``mj_step`` from the state the step starts from)."""
+        adr = self._wrench_adr.get(name)
+        if adr is None:
+            adr = self._wrench_adr[name] = self._find_wrench(name)
+        f, t = adr
+        d = self.data.sensordata
+        return (float(d[f]), float(d[f + 1]), float(d[f + 2]),
+                float(d[t]), float(d[t + 1]), float(d[t + 2]))
+
+    def _find_wrench(self, name: str) -> tuple[int, int]:
+        """The sensordata addresses of the force and the torque sensor on a site (named, or
+        the site of the force sensor named)."""
+        m = self.model
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name)
+        if site < 0:
+            sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            if sensor < 0 or m.sensor_type[sensor] != mujoco.mjtSensor.mjSENS_FORCE:
+                raise ValueError(f"no site or force sensor {name!r} in the model")
+            site = int(m.sensor_objid[sensor])
+        found: dict[int, int] = {}
+        for s in range(m.nsensor):
+            if m.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE and m.sensor_objid[s] == site:
+                found.setdefault(int(m.sensor_type[s]), int(m.sensor_adr[s]))
+        force = found.get(int(mujoco.mjtSensor.mjSENS_FORCE))
+        torque = found.get(int(mujoco.mjtSensor.mjSENS_TORQUE))
+        if force is None or torque is None:
+            raise ValueError(f"site {m.site(site).name!r} needs a <force> and a <torque> "
+                             f"sensor")
+        return force, torque
+
+    def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """A body's position (m) and orientation (unit quaternion w, x, y, z), world, as of
+        the last step: for tests and reports (the host never reads the simulator)."""
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if bid < 0:
+            raise ValueError(f"no body {name!r} in the model")
+        return self.data.xpos[bid].copy(), self.data.xquat[bid].copy()
 
     @property
     def qpos(self) -> np.ndarray:

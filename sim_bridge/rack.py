@@ -2,7 +2,9 @@
 
 One bus connection for all nodes (python-can's virtual bus copies every frame to every other
 bus object, so one per node would cost N-fold), with frames dispatched by COB-ID through a
-routing table rebuilt whenever a node's PDO configuration changes.
+routing table rebuilt whenever a node's PDO configuration changes. Nodes that are not joints
+(``sensors:``, a wrist force/torque sensor) take every frame but SYNC and filter for
+themselves; what the rack uses of them is ``rack_nodes.RackNode``.
 
 Time: the rack runs in lockstep with the bus's SYNC. On each SYNC every node applies its latched
 RPDOs and sends its synchronous TPDOs (sampled at the SYNC), then the plant and the nodes'
@@ -14,18 +16,15 @@ given, so brakes, heartbeats and timeouts still progress; a node with SYNC monit
 The clock is a function returning microseconds: the in-process channel's virtual time for the
 embedded default, ``time.monotonic`` for real time (``hal-sim``).
 
-CAN controllers (issue 10): a real rack has six CAN controllers, each with its own error
-counters; the one bus connection here stands for all of them. On the in-process bus the rack
-declares one controller per node (``InProcessBus.use_controllers``, keyed by node id) and sends
-each node's frames through its own (``send_from(node_id, msg)``): an error detected on a node's
-frame counts against that node's transmit counter, and every node on the wire (the other five
-here, the host, any other connection) counts a receive error. The bus reports each
-controller's state changes back; the rack hands them to the node (``ServoNode.can_state_changed``:
-its EMCYs and its 0x6007 reaction) and, while a node's controller is bus-off, neither gives the
-node any frame (SYNC included) nor lets it send: its drive's CAN driver discards what the node
-sends meanwhile (a heartbeat or TPDO would be stale by the time the bus is back), so its
-heartbeat stops on the wire. On any other python-can bus the rack sends as before, through
-the connection's one controller.
+CAN controllers (issue 10): a real rack has a CAN controller per node, each with its own error
+counters. On the in-process bus the rack declares one per node (``use_controllers``, keyed by
+node id) and sends each node's frames through its own (``send_from``): an error on a node's
+frame counts against its transmit counter, and every other node on the wire counts a receive
+error. The bus reports each controller's state changes; the rack hands them to the node
+(``can_state_changed``: its EMCYs, its 0x6007 reaction) and, while it is bus-off, neither gives
+the node any frame (SYNC included) nor lets it send (a heartbeat or TPDO would be stale by the
+time the bus is back). On any other python-can bus the rack sends through the connection's
+one controller.
 """
 
 from __future__ import annotations
@@ -37,50 +36,23 @@ from collections.abc import Callable
 import can
 
 from firmware_model.cia402 import Command
-from firmware_model.drive_profile import profile_named
 from firmware_model.node import ServoNode
-from sim_bridge.config import JointConfig, RackConfig
+from sim_bridge.config import RackConfig
 from sim_bridge.inproc_bus import InProcessBus, VirtualCanChannel
 from sim_bridge.plant import JointSpec, MujocoPlant
+from sim_bridge.rack_nodes import RackNode, SensorFactory, joint_node, sensor_nodes
 
 logger = logging.getLogger(__name__)
 
 Clock = Callable[[], int]
 
 
-def commissioning(jc: JointConfig, cpu: float, prismatic: bool, lo: float, hi: float,
-                  master_node_id: int | None, master_hb_ms: int = 0
-                  ) -> list[tuple[int, int, object]]:
-    """The ordered parameter writes that configure one drive for its joint."""
-    m = jc.warning_margin
-    if hi - lo <= 2 * m:
-        raise ValueError(f"joint {jc.name}: warning margin {m} leaves no room inside "
-                         f"its range [{lo}, {hi}]")
-    rated_mnm = max(1, round(jc.max_torque / 3.0 * 1000.0))
-    speed = 0.3 if prismatic else 1.0
-    w: list[tuple[int, int, object]] = [
-        (0x2010, 1, cpu), (0x2010, 2, int(prismatic)),
-        (0x608F, 1, jc.encoder_counts), (0x608F, 2, 1),
-        (0x6076, 0, rated_mnm), (0x6072, 0, 3000),
-        (0x2400, 1, jc.gains.kp), (0x2400, 2, jc.gains.kd), (0x2400, 3, jc.gains.ki),
-        (0x2400, 4, jc.gains.integral_limit),
-        # widen the tracks first so that every intermediate write stays ordered
-        (0x2500, 1, -1e9), (0x2500, 4, 1e9),
-        (0x2500, 2, lo + m), (0x2500, 3, hi - m), (0x2500, 1, lo), (0x2500, 4, hi),
-        (0x607D, 2, 0x7FFFFFFF), (0x607D, 1, round(lo * cpu)), (0x607D, 2, round(hi * cpu)),
-        (0x2600, 1, jc.brake.release_ms), (0x2600, 2, jc.brake.engage_ms),
-        (0x6065, 0, round(0.1 * cpu)), (0x6067, 0, max(1, round(0.002 * cpu))),
-        (0x2610, 0, max(1, round(0.005 * cpu))),
-        (0x6081, 0, round(speed * cpu)), (0x6083, 0, round(2 * speed * cpu)),
-        (0x6084, 0, round(2 * speed * cpu)), (0x6085, 0, round(8 * speed * cpu)),
-    ]
-    if master_node_id is not None and master_hb_ms:
-        w.append((0x1016, 1, (master_node_id << 16) | master_hb_ms))
-    return w
-
-
 class Rack:
-    def __init__(self, config: RackConfig, bus: can.BusABC, clock: Clock) -> None:
+    """The drives (``nodes``, one per joint) and the non-joint nodes (``sensors``, built by
+    ``sensor_factory``, default ``rack_nodes.default_sensor_node``) on one plant."""
+
+    def __init__(self, config: RackConfig, bus: can.BusABC, clock: Clock,
+                 sensor_factory: SensorFactory | None = None) -> None:
         self.config = config
         self.bus = bus
         self.clock = clock
@@ -88,7 +60,8 @@ class Rack:
         specs = []
         for jc in config.joints:
             specs.append(JointSpec(jc.name, 1.0, jc.brake.holding, jc.initial_position))
-        self.plant = MujocoPlant(config.model, specs, obstacles=config.obstacles)
+        self.plant = MujocoPlant(config.model, specs, obstacles=config.obstacles,
+                                 objects=config.objects)
         # ---- per-node CAN controllers (in-process bus; module docstring) ----
         self._deaf: set[int] = set()  # nodes whose controller is bus-off
         # Frames lost at a node's receiver (fault injection: sim_bridge.fault_campaign): node
@@ -98,24 +71,13 @@ class Rack:
         self._per_node = False
         if isinstance(bus, InProcessBus):
             self._per_node = True
-            bus.use_controllers([jc.node_id for jc in config.joints], self._can_state)
-        self.nodes: list[ServoNode] = []
-        for i, jc in enumerate(config.joints):
-            prismatic = self.plant.is_prismatic(i)
-            if prismatic and jc.lead is None:
-                raise ValueError(f"joint {jc.name} is prismatic: it needs 'lead'")
-            if not prismatic and jc.gear is None:
-                raise ValueError(f"joint {jc.name} is revolute: it needs 'gear'")
-            cpu = jc.counts_per_unit(prismatic)
-            self.plant.ports[i].set_resolution(cpu)
-            lo, hi = self.plant.joint_range(i)
-            node = ServoNode(jc.node_id, self.plant.ports[i], self._transmitter(jc.node_id),
-                             profile=profile_named(jc.profile),
-                             servo_period_us=self.servo_us,
-                             stored=commissioning(jc, cpu, prismatic, lo, hi,
-                                                  config.master_node_id,
-                                                  config.master_heartbeat_timeout_ms))
-            self.nodes.append(node)
+            bus.use_controllers([jc.node_id for jc in config.joints]
+                                + [sc.node_id for sc in config.sensors], self._can_state)
+        self.nodes: list[ServoNode] = [
+            joint_node(config, self.plant, i, self._transmitter(jc.node_id))
+            for i, jc in enumerate(config.joints)]
+        self.sensors: list[RackNode] = sensor_nodes(config, self.plant, self._transmitter,
+                                                    sensor_factory)
         self._by_id = {n.id: n for n in self.nodes}
         self._routes: dict[int, list[ServoNode]] = {}
         self._route_key = -1
@@ -150,7 +112,12 @@ class Rack:
             self._deaf.add(node_id)
         else:
             self._deaf.discard(node_id)
-        self._by_id[node_id].can_state_changed(state)
+        node = self._by_id.get(node_id)
+        if node is not None:
+            node.can_state_changed(state)
+        for s in self.sensors:
+            if s.node_id == node_id:
+                s.can_state_changed(state)
         self._report_states()
 
     def _hearing(self) -> list[ServoNode]:
@@ -159,9 +126,12 @@ class Rack:
             return self.nodes
         return [n for n in self.nodes if n.id not in self._deaf]
 
-    def _receives(self, n: ServoNode) -> bool:
-        """Whether the frame now arriving reaches ``n`` past its receiver's injected faults."""
-        lost = self.receive_faults.get(n.id)
+    def _reaches(self, node_id: int) -> bool:
+        """Whether the frame now arriving gets past node ``node_id``'s receiver: neither
+        bus-off nor lost there by an injected fault."""
+        if node_id in self._deaf:
+            return False
+        lost = self.receive_faults.get(node_id)
         return lost is None or not lost()
 
     def _transmit(self, can_id: int, data: bytes, node_id: int | None = None) -> None:
@@ -188,6 +158,9 @@ class Rack:
         for node in self.nodes:
             node.now_us = self.time_us
             node.power_on()
+        for sensor in self.sensors:
+            sensor.now_us = self.time_us
+            sensor.power_on()
         self._run_ticks(1)  # self-test done: every drive leaves Not ready to switch on by itself
 
     started_us = 0
@@ -234,13 +207,16 @@ class Rack:
         if can_id == 0x000 or 0x701 <= can_id <= 0x77F or can_id in [
                 n.sync_cob_id for n in self.nodes]:  # (a list: cheaper than a generator)
             for n in self._hearing():
-                if not faults or self._receives(n):
+                if not faults or self._reaches(n.id):
                     n.on_frame(can_id, data, remote)
         else:
             deaf = self._deaf
             for n in self._routing().get(can_id, ()):
-                if (not deaf or n.id not in deaf) and (not faults or self._receives(n)):
+                if (not deaf or n.id not in deaf) and (not faults or self._reaches(n.id)):
                     n.on_frame(can_id, data, remote)
+        for s in self.sensors:  # every frame but SYNC: a sensor filters for itself
+            if self._reaches(s.node_id):
+                s.on_frame(can_id, data, remote)
         self._report_states()
 
     # ---- time -------------------------------------------------------------------------------
@@ -257,13 +233,15 @@ class Rack:
     def _run_ticks(self, count: int, until_us: int | None = None) -> None:
         """``count`` servo periods (or as many as end by ``until_us``, asked before each): every
         node's tick, then the plant's step. The rack's hot loop: its lookups are made once."""
-        nodes, step, servo_us = self.nodes, self.plant.step, self.servo_us
+        nodes, sensors, step, servo_us = self.nodes, self.sensors, self.plant.step, self.servo_us
         dt = servo_us * 1e-6
         while count if until_us is None else self.time_us + servo_us <= until_us:
             count -= 1
             self.time_us += servo_us
             for n in nodes:
                 n.tick()
+            for s in sensors:
+                s.tick()
             step(dt)
 
     def _skip_ahead(self, now_us: int, keep_us: int) -> None:
@@ -285,12 +263,9 @@ class Rack:
     # ---- real time: frames before physics ----------------------------------------------------
     defer_ticks = False
     """Set by a real-time receive loop (``hal-sim`` on a real bus): a SYNC's servo ticks are
-    owed instead of run inside the SYNC, and the loop runs them (:meth:`run_owed_ticks`) while
-    no frame is waiting, so a controlword or an SDO request never waits behind a period of
-    physics. The next SYNC runs whatever is still owed before it is served: the drives' time
-    moves one SYNC period between SYNCs, as in lockstep, and their SYNC monitoring sees no gap
-    that the master did not leave. Off in virtual time, where every SYNC's ticks run at once
-    (and the same run gives the same log)."""
+    owed, and the loop runs them (:meth:`run_owed_ticks`) while no frame waits, so no request
+    waits behind a period of physics; the next SYNC first runs what is still owed (the drives'
+    time moves one period per SYNC, as in lockstep). Off in virtual time (one log per run)."""
     owed_ticks = 0
 
     def run_owed_ticks(self, limit: int) -> int:
@@ -379,11 +354,16 @@ class Rack:
         self.syncs += 1
         hearing = self._hearing()
         if self.receive_faults:  # a SYNC lost at a receiver is neither latched nor answered
-            hearing = [n for n in hearing if self._receives(n)]
+            hearing = [n for n in hearing if self._reaches(n.id)]
+        sensors = [s for s in self.sensors if self._reaches(s.node_id)]
         for n in hearing:
             n.sync_received()
+        for s in sensors:
+            s.sync_received()
         for n in hearing:
             n.transmit_sync_pdos()
+        for s in sensors:
+            s.transmit_sync_pdos()
         # Real time: exactly one SYNC period of servo ticks per SYNC, the drives' time moves
         # with the master's SYNC whatever the delay with which this process saw it. Virtual
         # time: up to one period past the SYNC's own time (at most the config's period; the
