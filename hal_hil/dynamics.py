@@ -38,6 +38,9 @@ class ArmModel:
     def __init__(self, mjcf: str | Path, joint_names: Sequence[str]) -> None:
         quiet_timers_where_clocks_are_slow()
         self.model = mujoco.MjModel.from_xml_path(str(mjcf))
+        # the arm's own dynamics, never a contact's: a scene model (a hand at rest on a block,
+        # a table) may touch in the reference pose the other joints are left at
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDISABLE_CONTACT)
         self.data = mujoco.MjData(self.model)
         self.names = list(joint_names)
         ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.names]
