@@ -40,7 +40,7 @@ class ArmModel:
         self.model = mujoco.MjModel.from_xml_path(str(mjcf))
         # the arm's own dynamics, never a contact's: a scene model (a hand at rest on a block,
         # a table) may touch in the reference pose the other joints are left at
-        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDISABLE_CONTACT)
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self.data = mujoco.MjData(self.model)
         self.names = list(joint_names)
         ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.names]
