@@ -69,9 +69,10 @@ class EmcyProducer:
         del self.history[HISTORY_DEPTH:]
         self._send(code, info, now_us)
 
-    def clear(self, now_us: int) -> None:
-        """All errors gone: register cleared, 'error reset / no error' (0x0000) sent."""
-        self.register = 0
+    def clear(self, now_us: int, remaining: int = 0) -> None:
+        """An error gone: 'error reset / no error' (0x0000) sent with the register of the
+        errors that ``remaining`` still are (CiA 301: 0 once all are gone)."""
+        self.register = remaining
         self._send(0x0000, b"", now_us, force=True)
 
     def _send(self, code: int, info: bytes, now_us: int, force: bool = False) -> None:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from canopen.sdo import SdoAbortedError
 
@@ -33,7 +33,10 @@ from firmware_model.segments import (
 )
 
 if TYPE_CHECKING:
+    from firmware_model.emcy import EmcyProducer
+    from firmware_model.nmt import HeartbeatConsumer
     from firmware_model.node import ServoNode
+    from firmware_model.object_store import ObjectStore
 
 logger = logging.getLogger("firmware_model.node")  # (the node's log, documented)
 
@@ -112,10 +115,26 @@ def getters(node: ServoNode, sub: int) -> dict[str, Getter]:
 
 def write_actions(node: ServoNode) -> dict[str, Action]:
     """The write actions by name (``pdo`` is the PDO engine's own)."""
-    return _communication_actions(node) | _drive_actions(node)
+    return communication_actions(node) | _drive_actions(node)
 
 
-def _communication_actions(node: ServoNode) -> dict[str, Action]:
+class CommunicationNode(Protocol):
+    """What the CiA 301 communication objects' actions touch: any node with these members
+    (the servo drive, the force/torque sensor of ``ft_sensor.py``) binds them."""
+
+    store: ObjectStore
+    emcy: EmcyProducer
+    hb_consumer: HeartbeatConsumer
+    sync_cob_id: int
+    hb_period_us: int
+    _next_hb_us: int
+    now_us: int
+
+    def monitor_sync(self, period_us: int) -> None: ...
+
+
+def communication_actions(node: CommunicationNode) -> dict[str, Action]:
+    """The write actions of 0x1003, 0x1005, 0x1006, 0x1014-0x1017 (CiA 301), by name."""
     s = node.store
 
     def sync_cob_id(sub: int, v: int) -> None:

@@ -85,7 +85,10 @@ class PdoEngine:
     """Both directions of PDO for one node."""
 
     def __init__(self, store: ObjectStore, send: Callable[[int, bytes], None],
-                 emcy: Callable[[int], None]) -> None:
+                 emcy: Callable[[int], None], rpdos: int = 4, tpdos: int = 4) -> None:
+        # how many of each the node's dictionary has (0x1400/0x1600 + n, 0x1800/0x1A00 + n):
+        # a drive has four of each, a sensor no RPDO at all (firmware_model/ft_sensor.py)
+        self.rpdo_count, self.tpdo_count = rpdos, tpdos
         self.store = store
         self.send = send
         self.emcy = emcy
@@ -95,8 +98,8 @@ class PdoEngine:
         self.event_tpdos: list[CompiledPdo] = []
         self.sync_tpdos: list[CompiledPdo] = []
         self._dirty = True
-        for base in (0x1400, 0x1600, 0x1800, 0x1A00):
-            for n in range(4):
+        for base, count in ((0x1400, rpdos), (0x1600, rpdos), (0x1800, tpdos), (0x1A00, tpdos)):
+            for n in range(count):
                 store.on_write(base + n, self._make_handler(base, n), config=False)
 
     # ---- configuration --------------------------------------------------------------------
@@ -196,8 +199,10 @@ class PdoEngine:
         self.version += 1
         old_tx = {p.number: p for p in self.tpdos}
         live = self.store.live_indices()
-        self.rpdos = [self._compile(0x1400 + n, 0x1600 + n, n, False, live) for n in range(4)]
-        self.tpdos = [self._compile(0x1800 + n, 0x1A00 + n, n, True, live) for n in range(4)]
+        self.rpdos = [self._compile(0x1400 + n, 0x1600 + n, n, False, live)
+                      for n in range(self.rpdo_count)]
+        self.tpdos = [self._compile(0x1800 + n, 0x1A00 + n, n, True, live)
+                      for n in range(self.tpdo_count)]
         for p in self.tpdos:  # keep run-time counters across a recompilation
             if p.number in old_tx and old_tx[p.number].cob_id == p.cob_id:
                 p.last_sent_us = old_tx[p.number].last_sent_us

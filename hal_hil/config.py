@@ -1,13 +1,15 @@
 """The host's robot configuration (YAML): the bus, the master, and the drives.
 
 Every error names the file, the key and the reason (``ConfigError``). ``configs/robot.yaml``
-has the keys; units are the joints' SI units (rad or m).
+has the keys; units are the joints' SI units (rad or m). The optional ``hand:`` (a CiA 402
+drive in profile position, not one of the joints) and ``force_sensor:`` (the wrist sensor
+node) sections are documented key by key in docs/connecting-a-drive.md.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +44,58 @@ class JointConfig:
         return self.limits[0] + self.warning_margin, self.limits[1] - self.warning_margin
 
 
+HAND_MOTORS = ("linear", "rotary")
+# objects the hand's PDOs carry besides the joints' (hal_hil/hand.py): velocity and torque
+# actual every SYNC (stall and grip force), max torque 0x6072 by event (the grip force)
+HAND_PDO = {"tpdo2": (ObjectRef(0x606C), ObjectRef(0x6077)), "rpdo4": (ObjectRef(0x6072),)}
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """The optional ``hand:``: a CiA 402 drive in profile position opening and closing the
+    fingers. ``joint`` is its drive as the master handles every drive (boot, heartbeat, EMCY,
+    ``stop_drives``), mode ``pp``; it is not one of the robot's joints."""
+
+    joint: JointConfig
+    lead: float | None  # m of opening per motor revolution (None: counts_per_unit given)
+    max_force: float  # N: the strongest grip the host asks for
+    speed: float  # m/s of opening (0x6081)
+    acceleration: float  # m/s^2 (0x6083, 0x6084)
+    motor: str  # "linear": 0x6076/0x6077 are the fingers' force; "rotary": motor torque
+    timeout_ms: int  # an action not done by then has failed
+    stall_ms: int  # fingers still for this long with the grip force reached: holding
+
+    @property
+    def name(self) -> str:
+        return self.joint.name
+
+    @property
+    def node_id(self) -> int:
+        return self.joint.node_id
+
+    @property
+    def limits(self) -> tuple[float, float]:
+        """(closed, open), m."""
+        return self.joint.limits
+
+    @property
+    def targets(self) -> tuple[float, float]:
+        """Where close/center and open go: the limits, inside the warning tracks."""
+        return self.joint.tracks
+
+
+@dataclass(frozen=True)
+class ForceSensorConfig:
+    """The optional ``force_sensor:``: the wrist force/torque sensor node (docs/ft-sensor.md)."""
+
+    name: str
+    node_id: int
+    eds: Path
+    force_resolution: float | None  # N per count; None: 0x2A10:01 (read at boot, or EDS)
+    torque_resolution: float | None  # N m per count; None: 0x2A10:02
+    stale_syncs: int  # no complete sample for more SYNCs than this: stale
+
+
 @dataclass(frozen=True)
 class RobotConfig:
     path: Path
@@ -57,6 +111,14 @@ class RobotConfig:
     drive_timeout_ms: int
     model: Path | None
     joints: tuple[JointConfig, ...]
+    hand: HandConfig | None = None  # the optional ``hand:`` (hal_hil/hand.py)
+    force_sensor: ForceSensorConfig | None = None  # the optional ``force_sensor:``
+
+    @property
+    def drives(self) -> tuple[JointConfig, ...]:
+        """Every CiA 402 drive the master boots, watches and stops: the joints, then the
+        hand's (which is not a joint: the language's arm group is the joints alone)."""
+        return self.joints if self.hand is None else (*self.joints, self.hand.joint)
 
 
 class _Reader:
@@ -213,6 +275,8 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         joints.append(JointConfig(r.get("name", str), node_id, eds, float(cpu),
                                   (float(lim[0]), float(lim[1])), float(margin), mode,
                                   prismatic, drive))
+    hand = _hand(top, ids, master_id)
+    sensor = _force_sensor(top, ids, master_id)
     return RobotConfig(
         path=path, interface=bus.get("interface", str, "socketcan"),
         channel=str(bus.get("channel", (str, int), "vcan0")),
@@ -224,4 +288,112 @@ def load_robot_config(path: str | Path) -> RobotConfig:
         node_heartbeat_ms=master.number("node_heartbeat_ms", 0, 65535, 100, integer=True),
         node_timeout_ms=master.number("node_timeout_ms", 0, 65535, 350, integer=True),
         drive_timeout_ms=master.number("drive_timeout_ms", 0, 65535, 500, integer=True),
-        model=model, joints=tuple(joints))
+        model=model, joints=tuple(joints), hand=hand, force_sensor=sensor)
+
+
+
+def _node_id(r: _Reader, ids: set[int], master_id: int) -> int:
+    node_id = r.number("node_id", 1, 127, integer=True)
+    if node_id in ids:
+        raise ConfigError(r.path, r.key("node_id"), f"node id {node_id} is used twice")
+    if node_id == master_id:
+        raise ConfigError(r.path, r.key("node_id"), f"node id {node_id} is the master's own "
+                          "(master.node_id)")
+    ids.add(node_id)
+    return node_id
+
+
+def _eds(r: _Reader) -> Path:
+    eds = r.path.parent / r.get("eds", str)
+    if not eds.is_file():
+        raise ConfigError(r.path, r.key("eds"), f"no such file {eds}")
+    return eds
+
+
+def _only(r: _Reader, known: set[str]) -> None:
+    for k in r.data:
+        if k not in known:
+            raise ConfigError(r.path, r.key(str(k)),
+                              f"unknown key (one of {', '.join(sorted(known))})")
+
+
+def _hand(top: _Reader, ids: set[int], master_id: int) -> HandConfig | None:
+    """``hand:`` (docs/connecting-a-drive.md, "robot.yaml: the hand")."""
+    if top.data.get("hand") is None:
+        return None
+    r = top.sub("hand")
+    _only(r, {"name", "node_id", "eds", "encoder_counts", "lead", "counts_per_unit", "limits",
+              "warning_margin", "max_force", "speed", "acceleration", "motor", "timeout_ms",
+              "stall_ms", "drive"})
+    node_id = _node_id(r, ids, master_id)
+    eds = _eds(r)
+    lead = r.get("lead", (int, float), None)
+    cpu = r.get("counts_per_unit", (int, float), None)
+    if (lead is None) == (cpu is None):
+        raise ConfigError(r.path, r.key("lead"), "give lead (with encoder_counts) or "
+                          "counts_per_unit")
+    if lead is not None:
+        if not lead > 0:
+            raise ConfigError(r.path, r.key("lead"), f"must be positive, got {lead}")
+        cpu = r.number("encoder_counts", 1, 2**31, integer=True) / lead
+    if not cpu > 0:
+        raise ConfigError(r.path, r.key("counts_per_unit"), f"must be positive, got {cpu}")
+    lim = r.get("limits", list)
+    if len(lim) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                for x in lim) or not 0 <= lim[0] < lim[1]:
+        raise ConfigError(r.path, r.key("limits"),
+                          f"must be [closed, open] in m with 0 <= closed < open, got {lim}")
+    closed, opened = float(lim[0]), float(lim[1])
+    # the targets stay off the warning tracks: a profile-position target inside one is
+    # deflected by the drive (the swing-time formula) and never reported reached
+    margin = float(r.number("warning_margin", 0.0, (opened - closed) / 2 * 0.999, 0.0))
+    motor = r.get("motor", str, "linear")
+    if motor not in HAND_MOTORS:
+        raise ConfigError(r.path, r.key("motor"), f"must be one of {', '.join(HAND_MOTORS)}")
+    if motor == "rotary" and lead is None:
+        raise ConfigError(r.path, r.key("motor"), "rotary needs lead (force from torque)")
+    max_force = r.number("max_force", 1e-6, 1e6)
+    speed = r.number("speed", 1e-6, 10.0, 0.05)
+    acceleration = r.number("acceleration", 1e-6, 1000.0, 0.5)
+    dr = r.sub("drive", {})
+    for k in ("feed_forward", "warning_tracks"):
+        if k in dr.data:
+            raise ConfigError(r.path, dr.key(k), "not used by the hand (profile position)")
+    profile = _drive_profile(dr, float(cpu), True)
+
+    def counts(x: float) -> int:
+        return round(x * cpu)
+
+    # profile position's own parameters, the range as software limits (max first, so that
+    # min < max at every write), and a following-error window over the whole range: fingers
+    # stopped by what they hold have a following error by design
+    setup = [(0x6081, 0, counts(speed)), (0x6083, 0, counts(acceleration)),
+             (0x6084, 0, counts(acceleration)), (0x607D, 2, 0x7FFFFFFF),
+             (0x607D, 1, counts(closed)), (0x607D, 2, counts(opened)),
+             (0x6065, 0, counts(1.1 * (opened - closed)))]
+    drive = replace(profile, feed_forward="off", warning_tracks="auto" if margin else "host",
+                    pdo={**HAND_PDO, **profile.pdo},
+                    startup_sdo=(*(StartupWrite(ObjectRef(i, sub), v) for i, sub, v in setup),
+                                 *profile.startup_sdo))
+    joint = JointConfig(r.get("name", str, "hand"), node_id, eds, float(cpu), (closed, opened),
+                        margin, "pp", True, drive)
+    return HandConfig(joint, None if lead is None else float(lead), float(max_force),
+                      float(speed), float(acceleration), motor,
+                      r.number("timeout_ms", 1, 600_000, 5000, integer=True),
+                      r.number("stall_ms", 1, 10_000, 50, integer=True))
+
+
+def _force_sensor(top: _Reader, ids: set[int], master_id: int) -> ForceSensorConfig | None:
+    """``force_sensor:`` (docs/connecting-a-drive.md, "robot.yaml: the force sensor")."""
+    if top.data.get("force_sensor") is None:
+        return None
+    r = top.sub("force_sensor")
+    _only(r, {"name", "node_id", "eds", "force_resolution", "torque_resolution",
+              "stale_syncs"})
+    node_id = _node_id(r, ids, master_id)
+    eds = _eds(r)
+    return ForceSensorConfig(
+        r.get("name", str, "force_sensor"), node_id, eds,
+        r.number("force_resolution", 1e-12, 1e6, None),
+        r.number("torque_resolution", 1e-12, 1e6, None),
+        r.number("stale_syncs", 1, 1000, 3, integer=True))

@@ -42,6 +42,8 @@ from hal_hil.drives import (
     load_dictionary,
     pdo_layout,
 )
+from hal_hil.force_sensor import ForceSensor
+from hal_hil.hand import Hand
 from hal_hil.joint_link import JointLink
 from hal_hil.rogue import DuplicateWatch, ForeignWatch
 
@@ -49,7 +51,8 @@ logger = logging.getLogger(__name__)
 canopen_logger = logging.getLogger(canopen.network.__name__)
 
 NMT_START, NMT_RESET_NODE = 0x01, 0x81
-MODES = {"csp": cia402.Mode.CSP, "segments": cia402.Mode.SEGMENT_TABLES}
+MODES = {"csp": cia402.Mode.CSP, "segments": cia402.Mode.SEGMENT_TABLES,
+         "pp": cia402.Mode.PROFILE_POSITION}  # (pp: the hand's drive, hal_hil/hand.py)
 
 
 # EMCY codes that report a condition the drive runs on (CiA 301 communication warnings); any
@@ -116,7 +119,7 @@ class Master:
         self._unlisten = clock.listen(bus, received)
         self.joints: dict[int, JointLink] = {}
         self.notes: list[str] = []  # said once: what the host falls back to, per joint
-        for jc in cfg.joints:
+        for jc in cfg.drives:  # the joints' drives and the hand's
             # (the EDS parsed once per process, not once per joint: load_dictionary)
             od = load_dictionary(jc.eds, jc.node_id)
             node = self.net.add_node(canopen.RemoteNode(jc.node_id, od))
@@ -131,7 +134,8 @@ class Master:
             self.net.subscribe(0x080 + jc.node_id, self._on_emcy)
             for pdo in layout.tpdos.values():
                 self.net.subscribe(pdo.cob_id, self._on_tpdo)
-            self._note_fallbacks(link)
+            if jc.mode != "pp":
+                self._note_fallbacks(link)
         self.duplicates = DuplicateWatch(cfg.node_heartbeat_ms * 1e-3)
         self.foreign = ForeignWatch(frozenset(
             {0x000, 0x080, 0x700 + cfg.master_node_id}
@@ -157,6 +161,10 @@ class Master:
         self.stopping = False  # stop_drives has begun: the devices' callbacks are off
         self.closed = False
         self.was_enabled = False  # a controlword that may enable a drive has gone out
+        # the hand (its drive is in ``joints``: watched and stopped as theirs), the F/T sensor
+        self.hand = Hand(self, cfg.hand) if cfg.hand is not None else None
+        self.force_sensor = ForceSensor(self, cfg.force_sensor) \
+            if cfg.force_sensor is not None else None
 
     def _note_fallbacks(self, link: JointLink) -> None:
         jc = link.cfg
@@ -325,16 +333,23 @@ class Master:
     def boot(self, timeout_s: float = 5.0) -> None:
         """Reset all nodes, wait for every boot-up, check identities, configure, start."""
         self._booted.clear()
+        sensor = self.force_sensor
+        if sensor is not None:
+            sensor.booted = False
         self.nmt(NMT_RESET_NODE)
         ids = set(self.joints)
         try:
-            self.clock.wait_until(lambda: ids <= self._booted, timeout_s, "boot-up")
+            self.clock.wait_until(lambda: ids <= self._booted and (
+                sensor is None or sensor.booted), timeout_s, "boot-up")
         except HostTimeoutError:
-            missing = sorted(ids - self._booted)
+            missing = sorted(ids - self._booted) + (
+                [sensor.node_id] if sensor is not None and not sensor.booted else [])
             raise MasterError(f"no boot-up from node(s) {missing} within {timeout_s:g} s") \
                 from None
         for link in self.joints.values():
             self.configure(link)
+        if sensor is not None:
+            sensor.configure()
         self.nmt(NMT_START)
         self.running = True
         if self.cfg.master_heartbeat_ms:
@@ -365,6 +380,8 @@ class Master:
                     continue
                 self.nmt(NMT_START, link.cfg.node_id)
                 done.append(link)
+        if self.force_sensor is not None:
+            self.force_sensor.service()  # (it logs and keeps a refusal: ``failed``)
         return done
 
     # ---- SYNC ---------------------------------------------------------------------------------
