@@ -38,7 +38,7 @@ from hal_hil.candump import CandumpWriter
 from hal_hil.cli_args import ArgumentParser
 from hal_hil.clock import HostTimeoutError, WallClock
 from hal_hil.config import ConfigError, load_robot_config
-from hal_hil.language import CompileError, compile_file
+from hal_hil.language import CompileError, compile_file, robot_parts
 from hal_hil.master import Master, MasterError
 from hal_hil.motion import MotionRuntime, MoveError
 from hal_hil.project import CONFIGS
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         return _refuse(str(exc))
     try:
-        code = compile_file(args.program, cfg.joints)
+        code = compile_file(args.program, cfg.joints, **robot_parts(cfg))
     except CompileError as exc:
         return _refuse(str(exc))
     except OSError as exc:

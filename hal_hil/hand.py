@@ -87,14 +87,15 @@ class Hand:
         master.on_sync.append(self._on_sync)
 
     # ---- the actions ---------------------------------------------------------------------------
-    def open(self) -> None:
-        """Start opening the fingers to the open limit (inside its warning track), with the
-        configured max force."""
-        self._start("open", self.cfg.targets[1], self.cfg.max_force)
+    def open(self, width: float | None = None) -> None:
+        """Start opening the fingers to ``width`` m (default: the open limit, inside its
+        warning track), with the configured max force."""
+        self._start("open", self._width(width, 1), self.cfg.max_force)
 
-    def close(self, force: float | None = None) -> None:
-        """Start closing with at most ``force`` N (default: the configured max force)."""
-        self._start("close", self.cfg.targets[0], self._checked(force))
+    def close(self, force: float | None = None, width: float | None = None) -> None:
+        """Start closing to ``width`` m (default: the closed limit) with at most ``force`` N
+        (default: the configured max force)."""
+        self._start("close", self._width(width, 0), self._checked(force))
 
     def center(self, force: float) -> None:
         """AL's CENTER: close until the fingers meet resistance, gripping with ``force`` N;
@@ -164,6 +165,17 @@ class Hand:
                 f"{cia402.describe(self.link.statusword)}")
 
     # ---- starting ----------------------------------------------------------------------------
+    def _width(self, width: float | None, limit: int) -> float:
+        """A target opening: ``width`` if it is between the two targets off the warning
+        tracks, else refused; None: the closed (0) or open (1) one."""
+        lo, hi = self.cfg.targets
+        if width is None:
+            return (lo, hi)[limit]
+        if not (math.isfinite(width) and lo <= width <= hi):
+            raise HandError(f"{self.who}: opening {width!r} m outside [{lo:g}, {hi:g}] m (its "
+                            "limits, off the warning tracks)")
+        return float(width)
+
     def _checked(self, force: float | None) -> float:
         if force is None:
             return self.cfg.max_force

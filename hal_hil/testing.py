@@ -205,12 +205,13 @@ class Embedded:
 
     def run(self, program: str | Path, timeout_s: float = 120.0):
         """Compile (a path, or program text) and run; returns the ProgramRuntime."""
-        from hal_hil.language import compile_file, compile_program
+        from hal_hil.language import compile_file, compile_program, robot_parts
         from hal_hil.runtime.program import ProgramRuntime
 
-        joints = self.robot.config.joints
-        code = compile_file(program, joints) if isinstance(program, Path) \
-            else compile_program(program, "<test>", joints)
+        cfg = self.robot.config
+        code = compile_file(program, cfg.joints, **robot_parts(cfg)) if isinstance(
+            program, Path) else compile_program(program, "<test>", cfg.joints,
+                                                **robot_parts(cfg))
         pr = ProgramRuntime(code, self.motion, out=self.printed.append)
         pr.run(timeout_s)
         return pr
@@ -299,7 +300,7 @@ def replay_into_host(recorded: str | Path, program: str | Path,
     from hal_hil.clock import VirtualClock
     from hal_hil.config import load_robot_config
     from hal_hil.embedded import CONFIGS
-    from hal_hil.language import compile_file
+    from hal_hil.language import compile_file, robot_parts
     from hal_hil.master import Master
     from hal_hil.motion import MotionRuntime
     from hal_hil.runtime.program import ProgramRuntime
@@ -321,7 +322,8 @@ def replay_into_host(recorded: str | Path, program: str | Path,
     try:
         with Master(cfg, host_bus, VirtualClock(wire)) as master, \
                 MotionRuntime.running(master) as rt:
-            ProgramRuntime(compile_file(program, cfg.joints), rt, out=lambda s: None).run(
+            ProgramRuntime(compile_file(program, cfg.joints, **robot_parts(cfg)), rt,
+                           out=lambda s: None).run(
                 timeout_s)
     finally:
         host_bus.shutdown()

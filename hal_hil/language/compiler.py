@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from hal_hil.config import JointConfig
+from hal_hil.config import JointConfig, RobotConfig
 from hal_hil.frames import Frame
 from hal_hil.language import syntax
 from hal_hil.language import tree as syn
@@ -36,7 +36,7 @@ from hal_hil.language.tree import Block, Ident, Name, Pos, Stmt
 from hal_hil.runtime.code import Builder, Code, MonitorSpec
 
 _ARTICLE = {"joint": "a joint", "group": "a group", "event": "an event",
-            "variable": "a variable", "monitor": "a monitor"}
+            "variable": "a variable", "monitor": "a monitor", "hand": "a hand"}
 
 
 @dataclass(frozen=True)
@@ -48,8 +48,10 @@ class _Decl:
 
 
 class _Compiler(MoveCompiler):
-    def __init__(self, source: str, joints: Sequence[JointConfig]) -> None:
+    def __init__(self, source: str, joints: Sequence[JointConfig],
+                 hands: Sequence[str] = (), sensor: bool = False) -> None:
         self.source = source
+        self.hands, self.sensor = tuple(hands), sensor
         self.b = Builder(source)
         self.joints = {j.name: j for j in joints}
         self.names: dict[str, _Decl] = {}
@@ -61,6 +63,8 @@ class _Compiler(MoveCompiler):
             self.names[j.name.lower()] = _Decl("joint", j.name, "as a joint of the robot")
             self.b.group(j.name, (j.name,))
         self.names["arm"] = _Decl("group", "ARM", "as the group of all the robot's joints")
+        for h in hands:
+            self.names[h.lower()] = _Decl("hand", h, "as the robot's hand")
         self.b.group("ARM", tuple(j.name for j in joints))
 
     # ---- plumbing ------------------------------------------------------------------------
@@ -181,6 +185,8 @@ class _Compiler(MoveCompiler):
             self.emit("SIGNAL" if s.signal else "WAIT_EVENT", e, pos=p)
         elif isinstance(s, syn.Stop):
             self.emit("STOP", self.stop_group(s, group), pos=p)
+        elif isinstance(s, syn.HandStmt):
+            self.hand(s)
         elif isinstance(s, syn.Pause):
             self.emit("PAUSE", self.time(s.seconds, "a PAUSE", zero=True).tree, pos=p)
         elif isinstance(s, syn.Assign):
@@ -274,6 +280,39 @@ class _Compiler(MoveCompiler):
             self.stmt(s.otherwise, group, declared)
         self.place(done)
 
+    def hand(self, s: syn.HandStmt) -> None:
+        """OPEN, CLOSE, CENTER: a move of the hand's own drive; the process waits for it."""
+        decl = self.names.get(s.hand.name.lower())
+        if decl is None:
+            hands = f"the hand is {self.hands[0]}" if self.hands else \
+                "the robot config has no hand:"
+            raise self.err(s.hand.pos, f"unknown hand '{s.hand.name}' ({hands})")
+        if decl.kind != "hand":
+            raise self.err(s.hand.pos, f"'{s.hand.name}' is {_ARTICLE[decl.kind]}, not a hand")
+        width = force = None
+        if s.width is not None:
+            if s.action == "CENTER":
+                raise self.err(s.width.pos, "CENTER closes until the fingers meet resistance: "
+                                            "it takes no TO")
+            width = self.number(self.expr(s.width), s.width, "a hand's opening")
+            if width.dim != u.LENGTH:
+                raise self.err(s.width.pos, f"a hand's opening is a length, got "
+                                            f"{u.dim_name(width.dim)} ({s.width.text})")
+        if s.force is not None:
+            if s.action == "OPEN":
+                raise self.err(s.force.pos, "OPEN takes no FORCE (the fingers grip closing)")
+            force = self.number(self.expr(s.force), s.force, "a grip force")
+            if force.dim != u.FORCE or (force.const is not None and force.const <= 0):
+                raise self.err(s.force.pos, f"a grip force is a positive force, got "
+                                            f"{s.force.text}")
+        self.emit("HAND", s.action, decl.canon, width.tree if width else None,
+                  force.tree if force else None, pos=s.pos)
+
+    def uses_sensor(self, e: syn.Call) -> None:
+        if not self.sensor:
+            raise self.err(e.pos, f"{e.name.upper()}() reads the wrist force sensor: the robot "
+                                  "config has no force_sensor:")
+
     def stop_group(self, s: syn.Stop, group: str | None) -> str:
         if s.group is not None:
             return self.group_of(s.group)
@@ -301,14 +340,24 @@ class _Compiler(MoveCompiler):
         self.b.code.monitors[k] = MonitorSpec(name, cond.tree, every, stop, conclusion, pos)
 
 
-def compile_program(text: str, source: str, joints: Sequence[JointConfig]) -> Code:
-    """Compile a program's text for a robot with these joints (``Code.source`` = source).
+def compile_program(text: str, source: str, joints: Sequence[JointConfig],
+                    hands: Sequence[str] = (), sensor: bool = False) -> Code:
+    """Compile a program's text for a robot with these joints (``Code.source`` = source),
+    these hands (names for OPEN, CLOSE, CENTER) and, if ``sensor``, a wrist force sensor.
 
     Raises ``CompileError`` (``file:line:column: reason``) for anything malformed."""
     program = syntax.parse(text, source)
-    return _Compiler(source, joints).program(program.body, program.end)
+    return _Compiler(source, joints, hands, sensor).program(program.body, program.end)
 
 
-def compile_file(path: str | Path, joints: Sequence[JointConfig]) -> Code:
+def compile_file(path: str | Path, joints: Sequence[JointConfig], hands: Sequence[str] = (),
+                 sensor: bool = False) -> Code:
     """Compile a program file; its path as given names it in errors and ``Code.source``."""
-    return compile_program(Path(path).read_text(), str(path), joints)
+    return compile_program(Path(path).read_text(), str(path), joints, hands, sensor)
+
+
+def robot_parts(cfg: RobotConfig) -> dict[str, Any]:
+    """What a program may name besides the joints, from a robot config: its hand and whether
+    it has a wrist force sensor (``compile_file(path, cfg.joints, **robot_parts(cfg))``)."""
+    return {"hands": (cfg.hand.name,) if cfg.hand is not None else (),
+            "sensor": cfg.force_sensor is not None}

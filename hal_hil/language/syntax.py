@@ -27,6 +27,7 @@ from hal_hil.language.tree import (
     EventDecl,
     EventStmt,
     GroupDecl,
+    HandStmt,
     Ident,
     If,
     MonitorDecl,
@@ -53,7 +54,7 @@ KEYWORDS = frozenset((
     "MOVE", "TO", "VIA", "WHERE", "DURATION", "THEN", "WITH", "ON", "DO", "MONITOR", "EVERY",
     "ENABLE", "DISABLE", "GROUP", "EVENT", "SCALAR", "SIGNAL", "WAIT", "STOP", "PAUSE", "IF",
     "ELSE", "WHILE", "PRINT", "BEGIN", "END", "COBEGIN", "COEND", "AND", "OR", "NOT", "COMMENT",
-    "FRAME", "VECTOR", "ROT", "APPROACH", "DEPARTURE"))
+    "FRAME", "VECTOR", "ROT", "APPROACH", "DEPARTURE", "OPEN", "CLOSE", "CENTER", "FORCE"))
 UNIT_LIST = "deg, rad, mm, cm, m, ms, s, sec, N*m, Nm, N"  # the spellings the UNIT token takes
 
 
@@ -191,6 +192,16 @@ class _ToAst(Transformer):
         return Move(_pos(meta), _ident(rest[0]), rest[1], tuple(rest[2:]))
 
     # other statements
+    def hand(self, meta, ch):
+        action, name = str(ch[0]).upper(), _ident(ch[1])
+        width = force = None
+        for i, c in enumerate(ch):
+            if isinstance(c, Token) and c.type == "TO":
+                width = ch[i + 1]
+            elif isinstance(c, Token) and c.type == "FORCE":
+                force = ch[i + 1]
+        return HandStmt(_pos(meta), action, name, width, force)
+
     def signal(self, meta, ch):
         return EventStmt(_pos(meta), _ident(ch[1]), True)
 

@@ -152,6 +152,17 @@ class EventStmt(Stmt):
 
 
 @dataclass(frozen=True)
+class HandStmt(Stmt):
+    """OPEN hand [TO width], CLOSE hand [TO width] [WITH FORCE = f], CENTER hand [WITH FORCE
+    = f]."""
+
+    action: str  # OPEN, CLOSE or CENTER
+    hand: Ident
+    width: Expr | None
+    force: Expr | None
+
+
+@dataclass(frozen=True)
 class Stop(Stmt):
     group: Ident | None
 

@@ -22,7 +22,13 @@ from typing import Protocol
 from hal_hil.language import geometry
 from hal_hil.language.syntax import CompileError
 from hal_hil.language.tree import Bin, Call, Expr, Name, Num, Pos, Unary
-from hal_hil.runtime.expressions import FUNCTIONS, JOINT_FUNCTIONS, ProgramError, evaluate
+from hal_hil.runtime.expressions import (
+    FUNCTIONS,
+    JOINT_FUNCTIONS,
+    SENSOR_FUNCTIONS,
+    ProgramError,
+    evaluate,
+)
 
 Dim = tuple[int, int, int, int]  # exponents of angle, length, time, force
 
@@ -138,6 +144,9 @@ class _Constant:
     def signals(self, event: int) -> int:
         raise AssertionError("SIGNALS")
 
+    def sensor(self, quantity: str, axis: int) -> float:
+        raise AssertionError(quantity)
+
 
 _COMPARE = {"<", "<=", ">", ">=", "==", "!="}
 
@@ -158,6 +167,9 @@ class ExpressionChecker:
     def event(self, e: Name) -> int:
         """The index of a declared event (the compiler's)."""
         raise NotImplementedError
+
+    def uses_sensor(self, e: Call) -> None:
+        """A FORCE or MOMENT call (the compiler checks there is a sensor to ask)."""
 
     def value_kind(self, name: str) -> str:
         """A variable's kind: "scalar" unless declared FRAME, VECTOR or ROT."""
@@ -266,6 +278,14 @@ class ExpressionChecker:
             dim = {"THETA": base, "ERROR": base, "VELOCITY": div(base, TIME),
                    "TORQUE": FORCE if j.prismatic else TORQUE}[fn]
             return Val(("call", fn, (("joint", j.name),)), dim)
+        if fn in SENSOR_FUNCTIONS:
+            axis = args[0].name.lower() if len(args) == 1 and isinstance(args[0], Name) else ""
+            if axis not in ("x", "y", "z"):
+                raise self.err(e.pos, f"{fn} takes one of the sensor's axes X, Y, Z, as in "
+                                      f"{fn}(Z)")
+            self.uses_sensor(e)
+            return Val(("call", fn, (("axis", "xyz".index(axis)),)),
+                       FORCE if fn == "FORCE" else TORQUE)
         if fn == "SIGNALS":
             if len(args) != 1 or not isinstance(args[0], Name):
                 raise self.err(e.pos, "SIGNALS takes one event, as in SIGNALS(ready)")
@@ -276,7 +296,7 @@ class ExpressionChecker:
             return Val(("call", "TIME", ()), TIME)
         if fn not in FUNCTIONS:
             names = ", ".join((*JOINT_FUNCTIONS, "TIME", "SIGNALS", *FUNCTIONS,
-                               *geometry.FUNCTIONS))
+                               *geometry.FUNCTIONS, *SENSOR_FUNCTIONS))
             raise self.err(e.pos, f"unknown function '{e.name}' (the functions are {names})")
         arity = FUNCTIONS[fn][0]
         if len(args) != arity:

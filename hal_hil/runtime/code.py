@@ -31,6 +31,8 @@ Instructions (``op``: ``args``):
 ``JUMP``          label
 ``JUMP_IF_NOT``   x, label
 ``PRINT``         x, ...  one line: the values (strings as they are) separated by spaces
+``HAND``          a, h,   OPEN, CLOSE or CENTER (a) hand h, to width w (m, None: the hand's
+                  w, f    own) with grip force f (N, None: the hand's own); waits until done
 ========================  ==========================================================================
 """
 
@@ -48,6 +50,7 @@ OPS = {  # op -> names of its arguments (one source of truth for building and li
     "SPROUT": ("label",), "TERMINATE": (), "SIGNAL": ("event",), "WAIT_EVENT": ("event",),
     "STOP": ("group",), "PAUSE": ("seconds",), "ASSIGN": ("variable", "value"),
     "JUMP": ("label",), "JUMP_IF_NOT": ("condition", "label"), "PRINT": ("values",),
+    "HAND": ("action", "hand", "width", "force"),
 }
 
 
@@ -164,6 +167,8 @@ def show_expr(x: Expr) -> str:
         return x[1]
     if kind == "event":
         return f"event#{x[1]}"
+    if kind == "axis":
+        return "XYZ"[x[1]]
     if kind == "bin":
         return f"({show_expr(x[2])} {x[1]} {show_expr(x[3])})"
     if kind == "not":
@@ -193,6 +198,8 @@ def _show_arg(code: Code, name: str, value: Any) -> str:
         return ", ".join(show_expr(v) for v in value)
     if isinstance(value, tuple):
         return show_expr(value)
+    if value is None:
+        return "-"
     return str(value)
 
 

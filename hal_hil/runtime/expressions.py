@@ -11,7 +11,8 @@ Forms (values in SI units: rad or m, s, N m; a condition is a number, 0 false, e
   minus actual while a device moves the joint, else 0), ``TIME()`` seconds since the program
   began, ``SIGNALS(e)`` signals of event e not yet taken by a WAIT (its argument
   ``("event", index)``: a monitor can watch for an event without taking it), ``ABS(x)``,
-  ``MIN(a, b)``, ``MAX(a, b)``.
+  ``MIN(a, b)``, ``MAX(a, b)``; ``FORCE(a)``, ``MOMENT(a)`` the wrist sensor's force (N) and
+  moment (N m) along its axis a (``("axis", 0|1|2)``: X, Y, Z).
 * frames (issue 12): ``("vec", (x, y, z))`` a constant vector (the axes X, Y, Z);
   ``FRAME(r, v)``, ``ROT(axis, angle)``, ``VECTOR(x, y, z)``, ``INV(f)``, ``POS(f)``,
   ``ORIENT(f)``, ``NORM(v)`` (``GEOMETRY``). At run time a vector is a numpy array of 3, a
@@ -46,8 +47,13 @@ class Environment(Protocol):
 
     def signals(self, event: int) -> int: ...
 
+    def sensor(self, quantity: str, axis: int) -> float:
+        """FORCE or MOMENT along the wrist sensor's axis 0, 1, 2 (N, N m)."""
+        ...
+
 
 JOINT_FUNCTIONS = ("THETA", "VELOCITY", "TORQUE", "ERROR")
+SENSOR_FUNCTIONS = ("FORCE", "MOMENT")  # the wrist force/torque sensor, its own axes
 FUNCTIONS = {"ABS": (1, abs), "MIN": (2, min), "MAX": (2, max)}
 GEOMETRY: dict[str, tuple[int, Callable]] = {
     "FRAME": (2, lambda r, v: Frame(r.rotation, v)),
@@ -99,6 +105,8 @@ def evaluate(x: Expr, env: Environment) -> Any:
             return env.now()
         if name == "SIGNALS":
             return float(env.signals(args[0][1]))
+        if name in SENSOR_FUNCTIONS:
+            return env.sensor(name, args[0][1])
         arity, fn = FUNCTIONS[name] if name in FUNCTIONS else GEOMETRY[name]
         if len(args) != arity:
             raise ProgramError(f"{name} takes {arity} argument{'s' * (arity > 1)}")

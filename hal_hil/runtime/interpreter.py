@@ -33,6 +33,10 @@ class Machine(Environment, Protocol):
 
     def print(self, text: str) -> None: ...
 
+    def hand(self, p: Process, action: str, hand: str, width: float | None,
+             force: float | None) -> None:
+        """Start OPEN, CLOSE or CENTER on the hand and suspend ``p`` until it is done."""
+
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         """``p`` enabled ``onid``: its conclusions will be ``p``'s dependents."""
 
@@ -108,6 +112,10 @@ class Interpreter:
                     m.stop(a[0])
                 elif op == "PAUSE":
                     m.pause(p, float(evaluate(a[0], m)))
+                    return "wait"
+                elif op == "HAND":
+                    m.hand(p, a[0], a[1], None if a[2] is None else float(evaluate(a[2], m)),
+                           None if a[3] is None else float(evaluate(a[3], m)))
                     return "wait"
                 else:  # pragma: no cover - Instr refuses unknown ops
                     raise ProgramError(f"no such instruction {op}")

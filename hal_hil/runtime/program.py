@@ -32,6 +32,7 @@ from hal_hil.motion import Device, MotionRuntime, Move
 from hal_hil.runtime.checks import check_feedback_mapped, frame_planner
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.drive_armed import DriveArmed
+from hal_hil.runtime.effectors import Effectors
 from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
@@ -103,6 +104,7 @@ class ProgramRuntime:
         self.drive_armed = DriveArmed(code.monitors, links, lambda t: self._note("monitor", t))
         check_feedback_mapped(code, links, skip=frozenset(self.drive_armed.slots))
         self.frames = frame_planner(code, m.cfg.model, motion.names)
+        self.effectors = Effectors(m, code)
         self.drive_armed.define()
         self.monitors.hardware = frozenset(self.drive_armed.slots)
         motion.on_trip = self._on_trip
@@ -202,6 +204,14 @@ class ProgramRuntime:
     def print(self, text: str) -> None:
         self._note("print", text)
 
+    def hand(self, p: Process, action: str, hand: str, width: float | None,
+             force: float | None) -> None:
+        self.effectors.start(p, action, width, force)
+        self.sched.suspend(p, f"{action} {hand}")
+
+    def sensor(self, quantity: str, axis: int) -> float:
+        return self.effectors.read(quantity, axis)
+
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         self.monitors.owners[onid.opc] = p
 
@@ -247,6 +257,7 @@ class ProgramRuntime:
                 self.posted.append(("device", r))
         if self._checked < k - 1:  # SYNC k - 1's feedback never completed (a silent drive)
             self._check_monitors(k - 1)
+        self.posted.extend(self.effectors.servo_level())
         now = self.clock.now()
         while self.timers and self.timers[0][0] <= now + 1e-9:
             self.posted.append(("resume", heapq.heappop(self.timers)[2]))
@@ -422,6 +433,7 @@ class ProgramRuntime:
 
     def _check_stuck(self) -> None:
         """Every live process waits on an event no one can signal any more."""
-        if self.posted or self.running or self.timers or self.monitors.active():
+        if self.posted or self.running or self.timers or self.monitors.active() \
+                or self.effectors.waits:
             return
         raise ProgramError(f"{self.code.source}: deadlock: {self._waiting()}")

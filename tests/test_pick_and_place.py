@@ -1,0 +1,107 @@
+"""The hand and the wrist sensor in programs (issue 12), on the MuJoCo scene with the hand
+(configs/stanford_arm_hand.yaml): the example picks the block up and puts it where the program
+said, held by contact and friction alone; a guarded move stopped by a force monitor; CENTER on
+nothing and an opening beyond the hand's limits stop the program naming the statement; every
+drive, the hand's too, ends disabled with its brake closed."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from hal_hil.embedded import CONFIGS, EmbeddedRobot
+from hal_hil.language import CompileError, compile_file, compile_program, robot_parts
+from hal_hil.motion import STARTED, STOPPED, TERMINATED, MotionRuntime
+from hal_hil.runtime.expressions import ProgramError
+from hal_hil.runtime.program import ProgramRuntime
+from tests.test_host_safety import Wire, assert_all_disabled
+
+ROBOT, RACK = CONFIGS / "robot_hand.yaml", CONFIGS / "stanford_arm_hand.yaml"
+READY = "MOVE ARM TO (0 deg, 0 deg, 150 mm, 0 deg, 80 deg, 0 deg) WITH DURATION = 1.5 s;\n"
+
+
+def run(program, timeout_s: float = 60.0):
+    """Run a program (a path or text); returns (runtime, prints, block pose, wire)."""
+    lines: list[str] = []
+    with EmbeddedRobot(ROBOT, RACK) as r:
+        wire = Wire(r)
+        cfg = r.config
+        with MotionRuntime.running(r.master) as rt:
+            code = (compile_file(program, cfg.joints, **robot_parts(cfg))
+                    if not isinstance(program, str) else
+                    compile_program(program, "t.al", cfg.joints, **robot_parts(cfg)))
+            pr = ProgramRuntime(code, rt, out=lines.append)
+            try:
+                pr.run(timeout_s)
+            finally:
+                pose = r.arm.plant.body_pose("block")
+        r.clock.sleep(0.05)
+        # every drive the program enabled, the hand's too, disabled with its brake closed
+        assert_all_disabled(r, wire, nodes=[n for n in range(1, 8)
+                                            if wire.controlword(n) is not None])
+        assert all(n.drive.brake.is_closed for n in r.arm.nodes)
+        model = r.arm.plant.model
+    return pr, [x for x in lines if not x.startswith("[")], pose, model
+
+
+def test_the_example_puts_the_block_where_the_program_said_held_by_friction_alone():
+    pr, prints, (position, quat), model = run(CONFIGS / "programs" / "pick_and_place.al")
+    assert prints[-1] == "placed at (0.9, 0.2, 0.425)"
+    # where the program said: 200 mm to the left of where it was, standing on the table
+    assert np.hypot(position[0] - 0.9, position[1] - 0.2) < 0.003, position
+    assert position[2] == pytest.approx(0.42, abs=0.001)  # on the table top (0.40) + 0.02
+    assert abs(quat[0]) > 0.9995  # upright, barely turned (< 3 deg)
+    # carried: the wrist felt the hand and the block hanging from it (0.62 kg)
+    carried = next(p for p in prints if p.startswith("carrying"))
+    assert float(carried.split()[4]) == pytest.approx(-0.62 * 9.81, abs=0.3)
+    for r in pr.history:
+        assert set(r.device.status().values()) == {STARTED | TERMINATED}
+    # held by contact and friction alone: the block is a free body that no equality, weld
+    # or joint coupling names (the one equality couples the two fingers)
+    block = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "block")
+    jnt = int(model.body_jntadr[block])
+    assert model.body_jntnum[block] == 1 and model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE
+    for e in range(model.neq):
+        assert model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT
+        assert jnt not in (model.eq_obj1id[e], model.eq_obj2id[e])
+
+
+def test_a_guarded_move_down_onto_the_table_is_stopped_by_its_force_monitor():
+    """AL's guarded move: the hand goes down towards the table (next to the block) and a
+    force monitor stops it when the wrist feels the table push back; its conclusion runs."""
+    pr, prints, _, _ = run(READY + """ROT down = ROT(Y, 90 deg);
+    PRINT "free:", FORCE(X);
+    MOVE ARM TO (FRAME(down, VECTOR(800, 300, 380) mm)) WITH DURATION = 2 s
+      ON FORCE(X) > -1 N DO BEGIN STOP; PRINT "touched:", FORCE(X); END;
+    PRINT "after the guarded move";""")
+    _, guarded = pr.history
+    assert set(guarded.device.status().values()) == {STARTED | STOPPED}
+    assert guarded.device.stopped_by == "STOP ARM"
+    free = float(prints[0].split()[1])
+    assert free == pytest.approx(-0.42 * 9.81, abs=0.2)  # the hand's weight, pointing down
+    assert float(prints[1].split()[1]) > -1.0  # the table pushing back
+    assert prints[-1] == "after the guarded move"
+    assert any("monitor on@5:7 fired: STOP ARM" in x for _, _, x in pr.log)
+
+
+def test_center_on_nothing_stops_the_program_naming_the_statement():
+    with pytest.raises(ProgramError, match=r"^t\.al:3:1: .*center"):
+        run(READY + "OPEN hand;\nCENTER hand WITH FORCE = 10 N;\n")
+
+
+def test_an_opening_beyond_the_hands_limits_is_refused_where_it_is_asked():
+    with pytest.raises(ProgramError, match=r"^t\.al:1:1: hand hand \(node 7\): opening 0\.2 m "
+                                           r"outside \[0\.005, 0\.095\] m"):
+        run("OPEN hand TO 200 mm;")
+
+
+def test_a_program_naming_a_hand_or_sensor_the_robot_lacks_is_refused_when_compiled():
+    from hal_hil.config import load_robot_config
+    joints = load_robot_config(CONFIGS / "robot.yaml").joints
+    with pytest.raises(CompileError, match=r"t\.al:1:6: unknown hand 'hand' \(the robot config "
+                                           r"has no hand:\)"):
+        compile_program("OPEN hand;", "t.al", joints)
+    with pytest.raises(CompileError, match=r"t\.al:1:7: FORCE\(\) reads the wrist force "
+                                           r"sensor: the robot config has no force_sensor:"):
+        compile_program("PRINT FORCE(Z);", "t.al", joints)
