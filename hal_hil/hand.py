@@ -211,6 +211,9 @@ class Hand:
             if self._holding and (self.link.state is not cia402.State.OPERATION_ENABLED
                                   or self.link.statusword & cia402.SW_TARGET_REACHED):
                 self._holding = False  # disabled, or closed through: nothing held
+                if not self.master.stopping:  # (not the host's own stop): it let go
+                    self._failed = (f"{self.who}: no longer holding "
+                                    f"({cia402.describe(self.link.statusword)})")
             return
         why = self._trouble()
         if why is None and k > self._deadline_k:

@@ -105,3 +105,31 @@ def test_a_program_naming_a_hand_or_sensor_the_robot_lacks_is_refused_when_compi
     with pytest.raises(CompileError, match=r"t\.al:1:7: FORCE\(\) reads the wrist force "
                                            r"sensor: the robot config has no force_sensor:"):
         compile_program("PRINT FORCE(Z);", "t.al", joints)
+
+
+def test_a_hand_that_faults_while_the_arm_carries_the_block_ends_the_program_braked():
+    """The hand's drive faults (an over-current, say) after CENTER, while the arm carries the
+    block: the program ends with the hand's failure named, and every drive ends disabled with
+    its brake closed (run()'s checks)."""
+    program = (CONFIGS / "programs" / "pick_and_place.al").read_text().replace(
+        'THEN PRINT "carrying: the wrist feels", FORCE(X), "N along the hand"',
+        'THEN PRINT "carrying"')
+    lines: list[str] = []
+    with EmbeddedRobot(ROBOT, RACK) as r:
+        wire = Wire(r)
+        cfg = r.config
+        def fault_when_carrying(text: str) -> None:
+            lines.append(text)
+            if text == "carrying":  # (the node's drive of now: the boot's reset made it anew)
+                r.arm.nodes[6].drive.raise_fault(0x2310)  # continuous over-current
+        with MotionRuntime.running(r.master) as rt:
+            pr = ProgramRuntime(compile_program(program, "t.al", cfg.joints,
+                                                **robot_parts(cfg)), rt,
+                                out=fault_when_carrying)
+            with pytest.raises(ProgramError, match=r"^t\.al: the hand failed: hand hand "
+                                                   r"\(node 7\): no longer holding"):
+                pr.run(60.0)
+        r.clock.sleep(0.05)
+        assert_all_disabled(r, wire, nodes=range(1, 7))
+        assert all(n.drive.brake.is_closed for n in r.arm.nodes)
+    assert "placed at (0.9, 0.2, 0.425)" not in lines

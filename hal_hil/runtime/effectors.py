@@ -29,6 +29,7 @@ class Effectors:
         self.sensor = master.force_sensor
         self.code = code
         self.waits: list[tuple[Process, str]] = []  # (the process, the statement's place)
+        self._told: str | None = None  # the hand failure already reported
         for pc, ins in enumerate(code.instructions):
             if ins.op == "HAND" and (self.hand is None or self.hand.cfg.name != ins.args[1]):
                 raise ProgramError(f"{code.where(pc)}: {ins.args[0]} {ins.args[1]}: the robot "
@@ -52,13 +53,21 @@ class Effectors:
         self.waits.append((p, self.code.where(p.pc - 1)))
 
     def servo_level(self) -> list[tuple]:
-        """Each SYNC: the processes whose hand action has ended, to resume (or the error)."""
-        if not self.waits or self.hand is None or self.hand.busy:
+        """Each SYNC: the processes whose hand action has ended, to resume (or the error).
+        A hand that fails while no statement waits for it (it faulted, or was lost, holding
+        what the arm carries) ends the program too: the arm must not go on without it."""
+        hand = self.hand
+        if hand is None or hand.busy:
             return []
-        out: list[tuple] = []
-        failed = self.hand.failed
-        for p, where in self.waits:
-            out.append(("error", f"{where}: {failed}") if failed else ("resume", p))
+        failed = hand.failed
+        if not self.waits:
+            if failed is None or failed is self._told:
+                return []
+            self._told = failed
+            return [("error", f"{self.code.source}: the hand failed: {failed}")]
+        self._told = failed
+        out = [("error", f"{where}: {failed}") if failed else ("resume", p)
+               for p, where in self.waits]
         self.waits.clear()
         return out
 
