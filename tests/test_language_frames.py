@@ -209,3 +209,38 @@ def test_a_path_to_a_frame_that_would_swing_a_joint_past_its_limit_is_refused():
                                            r"reaches 1\.\d+, above L2 = 1\.8$"):
         run(f"""{READY} FRAME place = FRAME({DOWN}, VECTOR(900, 0, 450) mm);
     MOVE ARM TO place WITH APPROACH = 50 mm WHERE DURATION = 0.3 s WITH DURATION = 3 s;""")
+
+
+def test_a_frame_affixed_to_another_moves_with_it_until_unfixed():
+    pr, prints, _ = run("""FRAME table = FRAME(ROT(Z, 0 deg), VECTOR(1, 0, 0) m), cup;
+    cup = table * FRAME(ROT(Z, 90 deg), VECTOR(0, 0.1, 0) m);
+    AFFIX cup TO table;
+    table = table + VECTOR(0, 0, 0.5) m;      -- the table moves: the cup with it
+    PRINT POS(cup);
+    UNFIX cup;
+    table = table + VECTOR(1, 0, 0) m;        -- the cup stays
+    PRINT POS(cup);
+    AFFIX cup TO table;
+    cup = FRAME(ROT(Z, 0 deg), VECTOR(0, 0, 0) m);   -- an assignment ends the affixment
+    table = table + VECTOR(1, 0, 0) m;
+    PRINT POS(cup);""")
+    assert prints == ["(1, 0.1, 0.5)", "(1, 0.1, 0.5)", "(0, 0, 0)"]
+
+
+@pytest.mark.parametrize(("text", "reason"), [
+    ("VECTOR v; FRAME f; AFFIX v TO f;", "only a FRAME can be affixed: v holds a vector"),
+    ("FRAME f; AFFIX f TO f;", "f cannot be affixed to itself"),
+    ("FRAME f; SCALAR x; AFFIX f TO x;", "a frame is affixed to a FRAME or to the hand, not "
+                                         "to x"),
+    ("FRAME f; AFFIX f TO hand;", "unknown variable 'hand'"),
+])
+def test_affixments_the_compiler_refuses(text, reason):
+    with pytest.raises(CompileError) as e:
+        compile_(text)
+    assert e.value.reason == reason
+
+
+def test_affixing_in_a_circle_stops_the_program_naming_the_place():
+    with pytest.raises(ProgramError, match=r"^t\.al:2:5: AFFIX b TO a: a is carried by b$"):
+        run("""FRAME a, b; AFFIX a TO b;
+    AFFIX b TO a;""")

@@ -47,7 +47,11 @@ def run(program, timeout_s: float = 60.0):
 
 def test_the_example_puts_the_block_where_the_program_said_held_by_friction_alone():
     pr, prints, (position, quat), model = run(CONFIGS / "programs" / "pick_and_place.al")
-    assert prints[-1] == "placed at (0.9, 0.2, 0.425)"
+    # the program's own idea of where the block went (AFFIX block TO hand: the grip frame
+    # carried by the tool frame) and the scene's agree within the tracking error
+    assert prints[-1].startswith("placed at (0.9, 0.2, 0.425) and the block is at (")
+    believed = np.array([float(x) for x in prints[-1].split("(")[2].rstrip(")").split(",")])
+    assert np.abs(believed - (0.9, 0.2, 0.425)).max() < 0.001
     # where the program said: 200 mm to the left of where it was, standing on the table
     assert np.hypot(position[0] - 0.9, position[1] - 0.2) < 0.003, position
     assert position[2] == pytest.approx(0.42, abs=0.001)  # on the table top (0.40) + 0.02
@@ -132,4 +136,4 @@ def test_a_hand_that_faults_while_the_arm_carries_the_block_ends_the_program_bra
         r.clock.sleep(0.05)
         assert_all_disabled(r, wire, nodes=range(1, 7))
         assert all(n.drive.brake.is_closed for n in r.arm.nodes)
-    assert "placed at (0.9, 0.2, 0.425)" not in lines
+    assert not any(x.startswith("placed at") for x in lines)

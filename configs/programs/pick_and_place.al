@@ -13,10 +13,13 @@ MOVE ARM TO (0 deg, 0 deg, 150 mm, 0 deg, 80 deg, 0 deg) WITH DURATION = 1.5 s; 
 OPEN hand TO 70 mm;
 MOVE ARM TO block WITH APPROACH = 100 mm WHERE DURATION = 1 s WITH DURATION = 3 s;
 CENTER hand WITH FORCE = 20 N;                        -- close until the fingers hold it
+AFFIX block TO hand;                                  -- from now on block moves with the hand
 MOVE ARM TO place WITH DEPARTURE = 100 mm WHERE DURATION = 1 s
   VIA (place + VECTOR(0, 0, 100) mm) WHERE DURATION = 1.5 s
     THEN PRINT "carrying: the wrist feels", FORCE(X), "N along the hand"
   WITH APPROACH = 100 mm WHERE DURATION = 1 s WITH DURATION = 4 s;
+PRINT "the block is at", POS(block);                 -- carried there: where the hand is
 OPEN hand TO 70 mm;                                   -- let go
+UNFIX block;                                          -- it stays where it was put
 MOVE ARM TO (place + VECTOR(0, 0, 100) mm) WITH DURATION = 1 s;
-PRINT "placed at", POS(place);
+PRINT "placed at", POS(place), "and the block is at", POS(block);

@@ -187,6 +187,8 @@ class _Compiler(MoveCompiler):
             self.emit("STOP", self.stop_group(s, group), pos=p)
         elif isinstance(s, syn.HandStmt):
             self.hand(s)
+        elif isinstance(s, syn.Affix):
+            self.affix(s)
         elif isinstance(s, syn.Pause):
             self.emit("PAUSE", self.time(s.seconds, "a PAUSE", zero=True).tree, pos=p)
         elif isinstance(s, syn.Assign):
@@ -307,6 +309,29 @@ class _Compiler(MoveCompiler):
                                             f"{s.force.text}")
         self.emit("HAND", s.action, decl.canon, width.tree if width else None,
                   force.tree if force else None, pos=s.pos)
+
+    def affix(self, s: syn.Affix) -> None:
+        """AFFIX f TO g: from now on f is carried by g (read as g's frame now times where f
+        was in g when affixed); UNFIX f: f keeps the value it has then."""
+        name = self.lookup(s.frame, "variable").canon
+        kind = self.value_kind(name)
+        if kind != "frame":
+            holds = {"vector": "a vector", "rot": "a rotation"}.get(kind, "a number")
+            raise self.err(s.frame.pos, f"only a FRAME can be affixed: {name} holds {holds}")
+        if s.parent is None:
+            self.emit("UNFIX", name, pos=s.pos)
+            return
+        decl = self.names.get(s.parent.name.lower())
+        if decl is not None and decl.kind == "hand":
+            parent = decl.canon
+        else:
+            parent = self.lookup(s.parent, "variable").canon
+            if self.value_kind(parent) != "frame":
+                raise self.err(s.parent.pos, f"a frame is affixed to a FRAME or to the hand, "
+                                             f"not to {parent}")
+            if parent == name:
+                raise self.err(s.parent.pos, f"{name} cannot be affixed to itself")
+        self.emit("AFFIX", name, parent, pos=s.pos)
 
     def uses_sensor(self, e: syn.Call) -> None:
         if not self.sensor:

@@ -18,6 +18,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedTok
 from lark.lexer import PatternStr
 
 from hal_hil.language.tree import (
+    Affix,
     Assign,
     Bin,
     Block,
@@ -54,7 +55,8 @@ KEYWORDS = frozenset((
     "MOVE", "TO", "VIA", "WHERE", "DURATION", "THEN", "WITH", "ON", "DO", "MONITOR", "EVERY",
     "ENABLE", "DISABLE", "GROUP", "EVENT", "SCALAR", "SIGNAL", "WAIT", "STOP", "PAUSE", "IF",
     "ELSE", "WHILE", "PRINT", "BEGIN", "END", "COBEGIN", "COEND", "AND", "OR", "NOT", "COMMENT",
-    "FRAME", "VECTOR", "ROT", "APPROACH", "DEPARTURE", "OPEN", "CLOSE", "CENTER", "FORCE"))
+    "FRAME", "VECTOR", "ROT", "APPROACH", "DEPARTURE", "OPEN", "CLOSE", "CENTER", "FORCE",
+    "AFFIX", "UNFIX"))
 UNIT_LIST = "deg, rad, mm, cm, m, ms, s, sec, N*m, Nm, N"  # the spellings the UNIT token takes
 
 
@@ -201,6 +203,12 @@ class _ToAst(Transformer):
             elif isinstance(c, Token) and c.type == "FORCE":
                 force = ch[i + 1]
         return HandStmt(_pos(meta), action, name, width, force)
+
+    def affix(self, meta, ch):
+        return Affix(_pos(meta), _ident(ch[1]), _ident(ch[3]))
+
+    def unfix(self, meta, ch):
+        return Affix(_pos(meta), _ident(ch[1]), None)
 
     def signal(self, meta, ch):
         return EventStmt(_pos(meta), _ident(ch[1]), True)

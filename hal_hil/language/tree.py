@@ -152,6 +152,14 @@ class EventStmt(Stmt):
 
 
 @dataclass(frozen=True)
+class Affix(Stmt):
+    """AFFIX frame TO parent (a frame variable or the hand), or UNFIX frame (parent None)."""
+
+    frame: Ident
+    parent: Ident | None
+
+
+@dataclass(frozen=True)
 class HandStmt(Stmt):
     """OPEN hand [TO width], CLOSE hand [TO width] [WITH FORCE = f], CENTER hand [WITH FORCE
     = f]."""

@@ -39,15 +39,16 @@ def check_feedback_mapped(code: Code, links: dict[str, JointLink],
 
 
 def frame_planner(code: Code, model: Path | None, joints: Sequence[str]) -> FramePlanner | None:
-    """For a program that moves to frames: the arm's kinematics from ``model``, its constant
-    frames checked reachable (None for a program without such a move)."""
-    to_frames = [mv for mv in code.moves if mv.to_frames]
+    """For a program that moves to frames or affixes one: the arm's kinematics from
+    ``model``, its constant frames checked reachable (None for a program without either)."""
+    to_frames = [mv.pos for mv in code.moves if mv.to_frames]
+    to_frames += [ins.pos for ins in code.instructions if ins.op == "AFFIX"]
     if not to_frames:
         return None
     if model is None:
-        line, col = to_frames[0].pos
-        raise ProgramError(f"{code.source}:{line}:{col}: a move to a frame needs the arm's "
-                           "kinematics: the robot config has no model:")
+        line, col = min(to_frames)
+        raise ProgramError(f"{code.source}:{line}:{col}: a move to a frame (or an AFFIX) needs "
+                           "the arm's kinematics: the robot config has no model:")
     planner = FramePlanner(model, joints)
     planner.check_reachable(code)
     return planner

@@ -33,6 +33,9 @@ Instructions (``op``: ``args``):
 ``PRINT``         x, ...  one line: the values (strings as they are) separated by spaces
 ``HAND``          a, h,   OPEN, CLOSE or CENTER (a) hand h, to width w (m, None: the hand's
                   w, f    own) with grip force f (N, None: the hand's own); waits until done
+``AFFIX``         v, g    frame v is carried by g (a frame variable, or the hand: the tool
+                          frame now): read as g * (where v was in g at the AFFIX)
+``UNFIX``         v       v keeps the value it has now
 ========================  ==========================================================================
 """
 
@@ -51,6 +54,7 @@ OPS = {  # op -> names of its arguments (one source of truth for building and li
     "STOP": ("group",), "PAUSE": ("seconds",), "ASSIGN": ("variable", "value"),
     "JUMP": ("label",), "JUMP_IF_NOT": ("condition", "label"), "PRINT": ("values",),
     "HAND": ("action", "hand", "width", "force"),
+    "AFFIX": ("variable", "parent"), "UNFIX": ("variable",),
 }
 
 

@@ -40,6 +40,9 @@ class Machine(Environment, Protocol):
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         """``p`` enabled ``onid``: its conclusions will be ``p``'s dependents."""
 
+    def affix(self, name: str, parent: str) -> Any:
+        """What variable ``name`` holds once affixed to ``parent`` (a frame or the hand)."""
+
 
 class Interpreter:
     budget = 1_000_000  # instructions one turn may run without waiting
@@ -113,6 +116,10 @@ class Interpreter:
                 elif op == "PAUSE":
                     m.pause(p, float(evaluate(a[0], m)))
                     return "wait"
+                elif op == "AFFIX":
+                    self.variables[a[0]] = m.affix(a[0], a[1])
+                elif op == "UNFIX":
+                    self.variables[a[0]] = m.variable(a[0])
                 elif op == "HAND":
                     m.hand(p, a[0], a[1], None if a[2] is None else float(evaluate(a[2], m)),
                            None if a[3] is None else float(evaluate(a[3], m)))

@@ -29,10 +29,12 @@ from functools import cached_property
 from hal_hil.clock import HostTimeoutError
 from hal_hil.joint_drivers import ERROR, STOPPED, MoveError, status_text
 from hal_hil.motion import Device, MotionRuntime, Move
+from hal_hil.runtime.affixment import Affixments
 from hal_hil.runtime.checks import check_feedback_mapped, frame_planner
 from hal_hil.runtime.code import Code
 from hal_hil.runtime.drive_armed import DriveArmed
 from hal_hil.runtime.effectors import Effectors
+from hal_hil.runtime.environment import ProgramEnvironment
 from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
@@ -66,7 +68,7 @@ class Running:
         return ", ".join(f"{n} {status_text(b)}" for n, b in self.device.status().items())
 
 
-class ProgramRuntime:
+class ProgramRuntime(ProgramEnvironment):
     """Runs one :class:`Code` on a running :class:`MotionRuntime`; ``run`` returns when the
     program's root process has terminated and its devices are terminated."""
 
@@ -105,44 +107,16 @@ class ProgramRuntime:
         check_feedback_mapped(code, links, skip=frozenset(self.drive_armed.slots))
         self.frames = frame_planner(code, m.cfg.model, motion.names)
         self.effectors = Effectors(m, code)
+        self.affixments = Affixments(
+            self.interp.variable,
+            None if self.frames is None else
+            (lambda: self.frames.kin.forward(self.motion.positions())),  # type: ignore[union-attr]
+            None if m.hand is None else m.hand.cfg.name)
         self.drive_armed.define()
         self.monitors.hardware = frozenset(self.drive_armed.slots)
         motion.on_trip = self._on_trip
         m.on_sync.append(self._servo_level)
         m.on_feedback.append(self._check_monitors)
-
-    # ---- the environment of expressions -------------------------------------------------------
-    def variable(self, name: str) -> float:
-        return self.interp.variable(name)
-
-    def now(self) -> float:
-        return self.clock.now() - self.t0
-
-    def signals(self, event: int) -> int:
-        return self.sched.counts.get(event, 0)
-
-    def joint(self, quantity: str, name: str) -> float:
-        d = self.motion.drivers[self.joint_index[name]]
-        link = d.link
-        if quantity == "THETA":
-            return link.position
-        if quantity == "VELOCITY":
-            return link.estimator.jcb.velocity
-        if quantity == "TORQUE":
-            torque = link.torque()
-            if torque is None:
-                raise ProgramError(f"TORQUE({name}): the drive's actual torque 0x6077 is not "
-                                   "mapped (drive profile: pdo: tpdo2)")
-            return torque
-        if quantity == "ERROR":
-            return self._following_error(d)
-        raise ProgramError(f"no joint quantity {quantity}")
-
-    def _following_error(self, d) -> float:
-        t = d.plan_time(self.master.sync_count)
-        if t is None:
-            return 0.0
-        return d.plan.at(max(0.0, t))[1] - d.link.position
 
     # ---- what the interpreter asks for ------------------------------------------------------
     def _group(self, name: str) -> tuple[str, ...]:
@@ -209,8 +183,6 @@ class ProgramRuntime:
         self.effectors.start(p, action, width, force)
         self.sched.suspend(p, f"{action} {hand}")
 
-    def sensor(self, quantity: str, axis: int) -> float:
-        return self.effectors.read(quantity, axis)
 
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         self.monitors.owners[onid.opc] = p
