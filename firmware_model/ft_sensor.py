@@ -33,6 +33,7 @@ from typing import Any, Final
 from can import BusState
 from canopen.sdo import SdoAbortedError
 
+from firmware_model.cia301_node import Cia301Node, Transmit
 from firmware_model.emcy import EmcyProducer, register_bits_for
 from firmware_model.ft_sensor_objects import (
     AXES,
@@ -44,14 +45,8 @@ from firmware_model.ft_sensor_objects import (
     objects,
 )
 from firmware_model.nmt import (
-    EMCY_STATES,
     NEVER,
-    NMT_RESET_NODE,
-    SDO_STATES,
     SYNC_STATES,
-    HeartbeatConsumer,
-    NmtSlaveState,
-    NmtState,
 )
 from firmware_model.node_objects import communication_actions
 from firmware_model.object_store import ABORT_INVALID_VALUE, ObjectStore
@@ -63,7 +58,6 @@ FT_EDS: Final = CONFIGS / FT_EDS_NAME
 
 EMCY_SATURATED: Final = 0xFF30  # manufacturer-specific: a process value beyond +-32767 counts
 EMCY_HEARTBEAT: Final = 0x8130
-EMCY_SYNC_LENGTH: Final = 0x8240
 EMCY_SYNC_LOST: Final = 0xFF10  # no SYNC within 2 x 0x1006 (as the drive's)
 EMCY_CAN_PASSIVE: Final = 0x8120
 EMCY_BUS_OFF_RECOVERED: Final = 0x8140
@@ -79,38 +73,23 @@ _CAN: Final = 4
 
 _LIMIT: Final = FULL_SCALE + 0.5  # a scaled value at or beyond this rounds past full scale
 
-Transmit = Callable[[int, bytes], None]
 Wrench = Callable[[], Sequence[float]]
 
 
-class ForceTorqueNode:
+class ForceTorqueNode(Cia301Node):
     """A six-axis force/torque sensor node (CiA 301; CiA 404 analog inputs)."""
 
     def __init__(self, node_id: int, wrench: Wrench, transmit: Transmit | None = None, *,
                  eds: str | Path | None = None, servo_period_us: int = 1000) -> None:
-        if not 1 <= node_id <= 127:
-            raise ValueError(f"node id {node_id} out of range 1..127")
-        self.id = node_id
+        super().__init__(node_id, transmit, servo_period_us)
         self.node_id = node_id
         self.wrench = wrench
-        self.transmit: Transmit = transmit or (lambda can_id, data: None)
-        self.servo_period_us = servo_period_us
-        self.now_us = 0
         self.od = load_dictionary(eds or FT_EDS, node_id)
         self.store = ObjectStore(node_id, self.od, self._send)
         self.emcy = EmcyProducer(self._send)
         self.emcy.cob_id = 0x80 + node_id
         self.pdo = PdoEngine(self.store, self._send, self._emcy_warning, rpdos=0,
                              tpdos=len(TPDOS))
-        self.nmt = NmtSlaveState()
-        self.hb_consumer = HeartbeatConsumer()
-        self.hb_period_us = 0
-        self._next_hb_us = 0
-        self.sync_cob_id = 0x80
-        self.sync_period_us = 0  # 0x1006: 0 = no SYNC monitoring
-        self._sync_due_us = NEVER
-        self.powered = False
-        self.can_state = BusState.ACTIVE
         self.counts = [0] * len(AXES)  # 0x7130:01..06, the last SYNC's sample
         self.status = [0] * len(AXES)  # 0x6150:01..06
         self.bias = [0.0] * len(AXES)  # 0x2A11:01..06
@@ -119,7 +98,6 @@ class ForceTorqueNode:
         self.force_resolution = 1.0  # N per count (0x2A10:01, from the dictionary)
         self.torque_resolution = 1.0  # N m per count (0x2A10:02)
         self._errors = 0  # _SATURATION | _HEARTBEAT | _CAN: what holds 0x1001 bits
-        self._operational = False
         self._bind()
 
     # ---- object bindings ----------------------------------------------------------------------
@@ -169,88 +147,30 @@ class ForceTorqueNode:
             self.store.set_local(TARE, i + 1, x)
 
     # ---- life cycle ---------------------------------------------------------------------------
-    def power_on(self) -> None:
-        """Switch on: initialise, send the boot-up message, enter pre-operational."""
-        self.powered = True
-        self._reset(NMT_RESET_NODE)
-
     def power_off(self) -> None:
         """Power lost: the node goes dark at once (it has nothing to make safe)."""
         self.powered = False
 
-    def _reset(self, kind: int) -> None:
-        if kind == NMT_RESET_NODE:
-            self.bias = [0.0] * len(AXES)
-            self.store.reset(communication_only=False)
-            self.emcy.history.clear()
-            self.emcy.register = 0
-            self._errors = 0
-            self.counts = [0] * len(AXES)
-            self.status = [0] * len(AXES)
-            self.saturated = 0
-            self.samples = 0
-        else:
-            self.store.reset(communication_only=True)
+    def _reset_application(self) -> None:
+        self.bias = [0.0] * len(AXES)
+        self._errors = 0
+        self.counts = [0] * len(AXES)
+        self.status = [0] * len(AXES)
+        self.saturated = 0
+        self.samples = 0
+
+    def _after_reset(self) -> None:
         self.force_resolution = float(self.store.value(RESOLUTION, 1))
         self.torque_resolution = float(self.store.value(RESOLUTION, 2))
-        consumer = HeartbeatConsumer()
-        consumer.configure([self.store.value(0x1016, i) for i in (1, 2)])
-        self.hb_consumer = consumer
-        self.pdo.reconfigure()
-        self.pdo.compile()
-        self.pdo.reset_counters()
-        self.transmit(0x700 + self.id, b"\x00")  # boot-up, then pre-operational
-        self.nmt.booted()
-        self._nmt_changed()
-        self._next_hb_us = self.now_us + self.hb_period_us
-
-    def _nmt_changed(self) -> None:
-        self.emcy.can_send = self.nmt.state in EMCY_STATES
-        self._operational = self.nmt.state == NmtState.OPERATIONAL
-        if not self._operational:
-            self.pdo.reset_counters()
 
     # ---- frames in ----------------------------------------------------------------------------
-    def on_frame(self, can_id: int, data: bytes, is_remote: bool = False) -> None:
-        """Handle one received frame (any id, any length: garbage is ignored or refused)."""
-        if not self.powered or is_remote:
-            return
-        if can_id == 0x000:
-            if len(data) == 2 and data[1] in (0, self.id):
-                reset = self.nmt.command(data[0])
-                if reset is not None:
-                    self._reset(reset)
-                self._nmt_changed()
-            return
-        state = self.nmt.state
-        if can_id == self.sync_cob_id:
-            if state in SYNC_STATES:
-                if len(data) > 1:
-                    self._emcy_warning(EMCY_SYNC_LENGTH)
-                    return
-                self.sync_received()
-                self.transmit_sync_pdos()
-            return
-        if can_id == 0x600 + self.id:
-            if state in SDO_STATES:
-                self.store.sdo.on_request(can_id, bytes(data), self.now_us * 1e-6)
-            return
-        if 0x701 <= can_id <= 0x77F and self.hb_consumer.heard(can_id - 0x700, self.now_us):
-            self._error_gone(_HEARTBEAT)
-
     def sync_received(self) -> None:
         """SYNC: sample the wrench (what the TPDOs of this SYNC carry); re-arm 0x1006."""
         if self.nmt.state not in SYNC_STATES:
             return
         self.pdo.compile()
-        if self.sync_period_us:  # lost once a tick is more than 2 x 0x1006 past this SYNC
-            self._sync_due_us = self.now_us + 2 * self.sync_period_us + 1
+        self._arm_sync_monitor()
         self.sample()
-
-    def transmit_sync_pdos(self) -> None:
-        """SYNC: send the synchronous TPDOs that are due (operational only)."""
-        if self._operational:
-            self.pdo.on_sync(self.now_us)
 
     # ---- the measurement ------------------------------------------------------------------------
     def _read_wrench(self) -> list[float] | None:
@@ -296,29 +216,19 @@ class ForceTorqueNode:
         if not self.powered:
             return
         now = self.now_us = self.now_us + self.servo_period_us
-        if now >= self._next_hb_us and self.hb_period_us:
-            self.transmit(0x700 + self.id, bytes((int(self.nmt.state),)))
-            self._next_hb_us = now + self.hb_period_us
-        if now >= self.hb_consumer.next_due_us and self.hb_consumer.expired(now):
-            self._errors |= _HEARTBEAT
-            self.emcy.emit(EMCY_HEARTBEAT, now)
-        sdo = self.store.drive_sdo
-        if sdo.busy:
-            sdo.check_timeout(now * 1e-6)
-        if now >= self._sync_due_us:
-            self._sync_due_us = NEVER  # reported once; the next SYNC re-arms it
-            self.emcy.warn(EMCY_SYNC_LOST, now)
-        if self._operational:
-            pdo = self.pdo
-            if pdo._dirty:
-                pdo.compile()
-            if pdo.event_tpdos:
-                pdo.poll_events(now)
+        self._communication_timers(now)
+        self._event_tpdos(now)
 
-    def monitor_sync(self, period_us: int) -> None:
-        """0x1006 written: the expected SYNC period (0: none); monitoring from the next SYNC."""
-        self.sync_period_us = period_us
-        self._sync_due_us = NEVER
+    def _heartbeat_lost(self) -> None:
+        self._errors |= _HEARTBEAT
+        self.emcy.emit(EMCY_HEARTBEAT, self.now_us)
+
+    def _heartbeat_back(self) -> None:
+        self._error_gone(_HEARTBEAT)
+
+    def _sync_lost(self) -> None:
+        self._sync_due_us = NEVER  # reported once; the next SYNC re-arms it
+        self.emcy.warn(EMCY_SYNC_LOST, self.now_us)
 
     # ---- CAN controller error state (as ServoNode.can_state_changed, without a drive) --------
     def can_state_changed(self, state: BusState) -> None:
@@ -348,12 +258,6 @@ class ForceTorqueNode:
         if self._errors & (_HEARTBEAT | _CAN):
             remaining |= register_bits_for(EMCY_HEARTBEAT)
         self.emcy.clear(self.now_us, remaining)
-
-    def _send(self, can_id: int, data: bytes) -> None:
-        self.transmit(can_id, data)
-
-    def _emcy_warning(self, code: int) -> None:
-        self.emcy.warn(code, self.now_us)
 
 
 __all__ = ["EMCY_SATURATED", "FT_EDS", "ForceTorqueNode"]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 import struct
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -24,6 +24,7 @@ from can import BusState
 from canopen.sdo import SdoAbortedError
 
 from firmware_model import node_objects
+from firmware_model.cia301_node import Cia301Node, Transmit
 from firmware_model.cia402 import Command, State
 from firmware_model.drive import Drive, DriveParams
 from firmware_model.drive_params import apply_params
@@ -31,13 +32,7 @@ from firmware_model.drive_profile import DEFAULT_EDS, FULL_PROFILE, DriveProfile
 from firmware_model.emcy import EmcyProducer
 from firmware_model.hardware_monitors import EMCY_TRIPPED, HALT, QUICK_STOP, MonitorTable
 from firmware_model.nmt import (
-    EMCY_STATES,
     NEVER,
-    NMT_RESET_NODE,
-    SDO_STATES,
-    SYNC_STATES,
-    HeartbeatConsumer,
-    NmtSlaveState,
     NmtState,
 )
 from firmware_model.object_store import ObjectStore
@@ -47,17 +42,15 @@ from firmware_model.port import JointPort
 logger = logging.getLogger(__name__)
 
 EMCY_HEARTBEAT: Final = 0x8130
-EMCY_SYNC_LENGTH: Final = 0x8240
 EMCY_SYNC_LOST: Final = 0xFF10  # manufacturer-specific: no SYNC within 2 x 0x1006 (monitoring on)
 EMCY_CAN_PASSIVE: Final = 0x8120  # CAN controller in error passive (CiA 301)
 EMCY_BUS_OFF_RECOVERED: Final = 0x8140  # recovered from bus-off (CiA 301); also the bus-off fault
 
 _OPERATIONAL: Final = NmtState.OPERATIONAL  # (per frame: an Enum attribute look-up is slow)
 
-Transmit = Callable[[int, bytes], None]
 
 
-class ServoNode:
+class ServoNode(Cia301Node):
     """A CiA 402 servo drive node with one axis, of the given drive profile (its object
     dictionary is ``eds`` if given, else the profile's)."""
 
@@ -66,31 +59,17 @@ class ServoNode:
                  servo_period_us: int = 1000,
                  stored: dict[tuple[int, int], Any]
                  | Sequence[tuple[int, int, Any]] | None = None) -> None:
-        if not 1 <= node_id <= 127:
-            raise ValueError(f"node id {node_id} out of range 1..127")
-        self.id = node_id
+        super().__init__(node_id, transmit, servo_period_us)
         self.port = port
-        self.transmit: Transmit = transmit or (lambda can_id, data: None)
-        self.servo_period_us = servo_period_us
-        self.now_us = 0
         self.profile = profile
         self.od, hidden = profile.object_dictionary(node_id, eds)
         self.store = ObjectStore(node_id, self.od, self._send, hidden=hidden)
         self.emcy = EmcyProducer(self._send)
         self.emcy.cob_id = 0x80 + node_id
         self.pdo = PdoEngine(self.store, self._send, self._emcy_warning)
-        self.nmt = NmtSlaveState()
-        self.hb_consumer = HeartbeatConsumer()
-        self.hb_period_us = 0
-        self._next_hb_us = 0
-        self.sync_cob_id = 0x80
-        self.sync_period_us = 0  # 0x1006: expected SYNC period, 0 = no SYNC monitoring
         self._last_sync_us: int | None = None  # the last SYNC's time (monitoring from it)
-        self._sync_due_us = NEVER  # the first tick at which the SYNC monitor runs out
-        self.powered = False
         self.monitors = MonitorTable()  # the hardware on-monitors (0x2800-0x2811)
         self.drive = self._new_drive()
-        self.can_state = BusState.ACTIVE  # its CAN controller's error state (the bus reports)
         self.params_dirty = True
         node_objects.bind(self)
         # The drive's commissioning: parameters written in order through the normal checks,
@@ -110,11 +89,6 @@ class ServoNode:
             self.store.stored[(index, sub)] = value
 
     # ---- life cycle -------------------------------------------------------------------------
-    def power_on(self) -> None:
-        """Switch the drive on: initialise, send the boot-up message, enter pre-operational."""
-        self.powered = True
-        self._reset(NMT_RESET_NODE)
-
     def power_off(self) -> None:
         """Power lost: logic and power stage go dark at once. The holding brake is spring-
         applied (it needs current to stay open), so it closes now, whatever state the drive
@@ -129,74 +103,17 @@ class ServoNode:
         d.fault_reset_hook = self._on_fault_reset
         return d
 
-    def _reset(self, kind: int) -> None:
-        if kind == NMT_RESET_NODE:
-            self.monitors = MonitorTable()  # all disabled; the definitions are replayed
-            self.drive = self._new_drive()  # the application restarts before its objects
-            self.store.reset(communication_only=False)
-            self.emcy.history.clear()
-            self.emcy.register = 0
-        else:
-            self.store.reset(communication_only=True)
-        consumer = HeartbeatConsumer()  # monitoring starts afresh with the next heartbeats
-        consumer.configure([self.store.value(0x1016, i) for i in (1, 2)])
-        self.hb_consumer = consumer
-        self.pdo.reconfigure()
-        self.pdo.compile()
-        self.pdo.reset_counters()
+    def _reset_application(self) -> None:
+        self.monitors = MonitorTable()  # all disabled; the definitions are replayed
+        self.drive = self._new_drive()  # the application restarts before its objects
+
+    def _after_reset(self) -> None:
         self.params_dirty = True
         self.sync_params()
-        # Boot-up message, then pre-operational (CiA 301 7.2.8.2.2.1).
-        self.transmit(0x700 + self.id, b"\x00")
-        self.nmt.booted()
-        self._nmt_changed()
-        self._next_hb_us = self.now_us + self.hb_period_us
 
     def _nmt_changed(self) -> None:
-        self.emcy.can_send = self.nmt.state in EMCY_STATES
-        self._operational = self.nmt.state == NmtState.OPERATIONAL
+        super()._nmt_changed()
         self.drive.remote = self._operational
-
-    _operational = False
-
-    # ---- frames in ----------------------------------------------------------------------------
-    def on_frame(self, can_id: int, data: bytes, is_remote: bool = False) -> None:
-        """Handle one received frame (any id, any length: garbage is ignored or refused)."""
-        if not self.powered or is_remote:
-            return
-        if can_id == 0x000:
-            if len(data) == 2 and data[1] in (0, self.id):
-                self._nmt_command(data[0])
-            return
-        state = self.nmt.state
-        if can_id == self.sync_cob_id:
-            if state in SYNC_STATES:
-                if len(data) > 1:
-                    self._emcy_warning(EMCY_SYNC_LENGTH)
-                    return
-                self.sync_received()
-                self.transmit_sync_pdos()
-            return
-        if can_id == 0x600 + self.id:
-            if state in SDO_STATES:
-                self.store.sdo.on_request(can_id, bytes(data), self.now_us * 1e-6)
-            return
-        if 0x701 <= can_id <= 0x77F:
-            if self.hb_consumer.heard(can_id - 0x700, self.now_us):
-                self._heartbeat_back()
-            return
-        self.pdo.compile()
-        rpdo = self.pdo.rx_by_cob.get(can_id)
-        if rpdo is not None and state is _OPERATIONAL:
-            self.pdo.on_rpdo(rpdo, bytes(data))
-
-    def _nmt_command(self, cs: int) -> None:
-        reset = self.nmt.command(cs)
-        if reset is not None:
-            self._reset(reset)
-        self._nmt_changed()
-        if self.nmt.state != NmtState.OPERATIONAL:
-            self.pdo.reset_counters()
 
     def sync_params(self) -> None:
         """Recompute the drive's SI parameters from the object dictionary, if one changed."""
@@ -209,16 +126,10 @@ class ServoNode:
         self.pdo.compile()
         self.sync_params()
         self._last_sync_us = self.now_us
-        if self.sync_period_us:  # lost once a tick is more than 2 x 0x1006 past this SYNC
-            self._sync_due_us = self.now_us + 2 * self.sync_period_us + 1
+        self._arm_sync_monitor()
         if self.nmt.state is _OPERATIONAL:
             self.pdo.apply_latched()
         self.drive.on_sync()
-
-    def transmit_sync_pdos(self) -> None:
-        """SYNC: send the synchronous TPDOs that are due (operational only)."""
-        if self.nmt.state is _OPERATIONAL:
-            self.pdo.on_sync(self.now_us)
 
     # ---- time -----------------------------------------------------------------------------------
     def tick(self) -> None:
@@ -229,33 +140,15 @@ class ServoNode:
         now = self.now_us = self.now_us + self.servo_period_us
         if self.params_dirty:
             self.sync_params()
-        if now >= self._next_hb_us and self.hb_period_us:
-            self.transmit(0x700 + self.id, bytes((int(self.nmt.state),)))
-            self._next_hb_us = now + self.hb_period_us
-        if now >= self.hb_consumer.next_due_us:
-            for _node in self.hb_consumer.expired(now):
-                self._heartbeat_lost()
-        sdo = self.store.drive_sdo
-        if sdo.busy:
-            sdo.check_timeout(now * 1e-6)
-        if now >= self._sync_due_us:
-            self._sync_lost()
+        self._communication_timers(now)
         self.drive.step()
         if self.monitors.enabled:
             self._check_monitors()
-        if self._operational:
-            pdo = self.pdo
-            if pdo._dirty:
-                pdo.compile()  # an SDO write may have just enabled an event TPDO
-            if pdo.event_tpdos:
-                pdo.poll_events(now)
+        self._event_tpdos(now)
 
     def monitor_sync(self, period_us: int) -> None:
-        """0x1006 written: the expected SYNC period (0: no monitoring); monitoring starts with
-        the next SYNC."""
-        self.sync_period_us = period_us
+        super().monitor_sync(period_us)
         self._last_sync_us = None
-        self._sync_due_us = NEVER
 
     def _sync_lost(self) -> None:
         """SYNC monitoring (0x1006 set, a SYNC seen): the set points stopped coming. With the
@@ -321,13 +214,7 @@ class ServoNode:
             self.emcy.clear(now)
     # ---- end of the CAN controller error state ----------------------------------------------
 
-    # ---- frames out -----------------------------------------------------------------------------
-    def _send(self, can_id: int, data: bytes) -> None:
-        self.transmit(can_id, data)
-
-    def _emcy_warning(self, code: int) -> None:
-        self.emcy.warn(code, self.now_us)
-
+    # ---- the drive's EMCYs -----------------------------------------------------------------------
     def _on_fault(self, code: int) -> None:
         self.emcy.emit(code, self.now_us)  # (its error register bits follow from the code)
 
