@@ -22,6 +22,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Final
 
+from firmware_model import eds_render
 from firmware_model.object_map import I16, REAL32, U8, U16, U32, VSTRING, Obj, Var, group, var
 
 FT_EDS_NAME: Final = "ft_sensor.eds"
@@ -113,58 +114,13 @@ def objects() -> tuple[Obj, ...]:
     return tuple(sorted(objs, key=lambda o: o.index))
 
 
-def _var_lines(v: Var) -> list[str]:
-    lines = [f"ParameterName={v.name}", "ObjectType=0x7", f"DataType=0x{v.dtype:04X}",
-             f"AccessType={v.access}"]
-    if v.default is not None:
-        lines.append(f"DefaultValue={v.default}")
-    if v.low is not None:
-        lines.append(f"LowLimit={v.low}")
-    if v.high is not None:
-        lines.append(f"HighLimit={v.high}")
-    lines.append(f"PDOMapping={1 if v.pdo else 0}")
-    return lines
-
-
 def render_eds() -> str:
-    """The sensor's EDS (CiA 306 format, as ``tools/make_eds.py`` writes the drive's)."""
-    objs = objects()
-    out = ["[FileInfo]", f"FileName={FT_EDS_NAME}", "FileVersion=1", "FileRevision=1",
-           "EDSVersion=4.0",
-           "Description=hal-hil wrist force/torque sensor (CiA 404 analog inputs, 6 axes)",
-           "CreatedBy=firmware_model/ft_sensor_objects.py", "",
-           "[DeviceInfo]", "VendorName=hal-hil", f"VendorNumber=0x{VENDOR_ID:08X}",
-           "ProductName=hal-hil wrist F/T sensor", f"ProductNumber=0x{PRODUCT_CODE:08X}",
-           "RevisionNumber=0x00010000", "BaudRate_125=1", "BaudRate_250=1", "BaudRate_500=1",
-           "BaudRate_1000=1", "SimpleBootUpMaster=0", "SimpleBootUpSlave=1", "Granularity=8",
-           "DynamicChannelsSupported=0", "GroupMessaging=0", "NrOfRXPDO=0",
-           f"NrOfTXPDO={len(TPDOS)}", "LSS_Supported=0", "",
-           "[DummyUsage]", *[f"Dummy000{i}=0" for i in range(1, 8)], ""]
-    mandatory = (0x1000, 0x1001, 0x1018)
-    sections = {
-        "MandatoryObjects": [o for o in objs if o.index in mandatory],
-        "OptionalObjects": [o for o in objs if (o.index < 0x2000 or o.index >= 0x6000)
-                            and o.index not in mandatory],
-        "ManufacturerObjects": [o for o in objs if 0x2000 <= o.index < 0x6000],
-    }
-    for name, members in sections.items():
-        out += [f"[{name}]", f"SupportedObjects={len(members)}"]
-        out += [f"{i}=0x{o.index:04X}" for i, o in enumerate(members, 1)]
-        out.append("")
-    for o in objs:
-        out.append(f"[{o.index:04X}]")
-        if o.var is not None:
-            out.extend(_var_lines(o.var))
-        else:
-            out += [f"ParameterName={o.name}",
-                    "ObjectType=0x8" if o.kind == "array" else "ObjectType=0x9",
-                    f"SubNumber={len(o.subs)}"]
-        out.append("")
-        for s, v in sorted(o.subs.items()):
-            out.append(f"[{o.index:04X}sub{s:X}]")
-            out.extend(_var_lines(v))
-            out.append("")
-    return "\n".join(out)
+    """The sensor's EDS (CiA 306 format, the drive's writer: ``eds_render``)."""
+    return eds_render.render(objects(), eds_render.DeviceInfo(
+        FT_EDS_NAME, "hal-hil wrist force/torque sensor (CiA 404 analog inputs, 6 axes)",
+        "firmware_model/ft_sensor_objects.py", "hal-hil", VENDOR_ID,
+        "hal-hil wrist F/T sensor", PRODUCT_CODE, rpdos=0, tpdos=len(TPDOS),
+        dummies=(0,) * 7))
 
 
 def write_eds(path: str | Path | None = None) -> Path:

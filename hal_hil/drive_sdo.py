@@ -31,8 +31,10 @@ def who(link: JointLink) -> str:
     return f"node {link.cfg.node_id} ({link.cfg.name})"
 
 
-def _od_var(link: JointLink, index: int, sub: int) -> canopen.objectdictionary.ODVariable:
-    obj = link.node.object_dictionary[index]
+def od_var(od: canopen.ObjectDictionary, index: int,
+           sub: int) -> canopen.objectdictionary.ODVariable:
+    """The variable ``index:sub`` of an object dictionary (a VAR object's own for any sub)."""
+    obj = od[index]
     if isinstance(obj, canopen.objectdictionary.ODVariable):
         return obj
     return obj[sub]
@@ -45,32 +47,44 @@ def _abort_text(exc: canopen.SdoAbortedError) -> str:
 
 def write(link: JointLink, index: int, sub: int, value: Any) -> None:
     """One SDO download; a refusal is a :class:`MasterError` naming node, object, code."""
+    write_to(link.node, who(link), index, sub, value)
+
+
+def write_to(node: canopen.RemoteNode, name: str, index: int, sub: int, value: Any) -> None:
+    """:func:`write` to any node (``name`` says which in the errors: a drive, the sensor)."""
+    who_ = name
     try:
-        data = _od_var(link, index, sub).encode_raw(value)
-        link.node.sdo.download(index, sub, data)
+        data = od_var(node.object_dictionary, index, sub).encode_raw(value)
+        node.sdo.download(index, sub, data)
     except canopen.SdoAbortedError as exc:
-        raise MasterError(f"{who(link)} refused 0x{index:04X}:{sub:02X} = "
+        raise MasterError(f"{who_} refused 0x{index:04X}:{sub:02X} = "
                           f"{value!r}: abort 0x{exc.code:08X} ({_abort_text(exc)})") from None
     except canopen.SdoCommunicationError as exc:
-        raise MasterError(f"{who(link)} did not answer 0x{index:04X}:{sub:02X}: "
+        raise MasterError(f"{who_} did not answer 0x{index:04X}:{sub:02X}: "
                           f"{exc}") from None
     except (KeyError, TypeError, ValueError, struct.error) as exc:
-        raise MasterError(f"{who(link)}: cannot write 0x{index:04X}:{sub:02X} = "
+        raise MasterError(f"{who_}: cannot write 0x{index:04X}:{sub:02X} = "
                           f"{value!r}: {exc}") from None
 
 
 def read(link: JointLink, index: int, sub: int = 0) -> Any:
     """One SDO upload, decoded by the EDS; a failure is a :class:`MasterError`."""
+    return read_from(link.node, who(link), index, sub)
+
+
+def read_from(node: canopen.RemoteNode, name: str, index: int, sub: int = 0) -> Any:
+    """:func:`read` from any node (``name`` says which in the errors)."""
+    who_ = name
     try:
-        return _od_var(link, index, sub).decode_raw(link.node.sdo.upload(index, sub))
+        return od_var(node.object_dictionary, index, sub).decode_raw(node.sdo.upload(index, sub))
     except canopen.SdoAbortedError as exc:
-        raise MasterError(f"{who(link)}: reading 0x{index:04X}:{sub:02X} refused: "
+        raise MasterError(f"{who_}: reading 0x{index:04X}:{sub:02X} refused: "
                           f"abort 0x{exc.code:08X} ({_abort_text(exc)})") from None
     except canopen.SdoCommunicationError as exc:
-        raise MasterError(f"{who(link)}: reading 0x{index:04X}:{sub:02X} failed: "
+        raise MasterError(f"{who_}: reading 0x{index:04X}:{sub:02X} failed: "
                           f"{exc}") from None
     except KeyError:
-        raise MasterError(f"{who(link)}: 0x{index:04X}:{sub:02X} is not in its EDS") from None
+        raise MasterError(f"{who_}: 0x{index:04X}:{sub:02X} is not in its EDS") from None
 
 
 def download_block(link: JointLink, index: int, sub: int, data: bytes) -> None:

@@ -24,10 +24,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import canopen
-from canopen.objectdictionary import ODVariable
 
+from hal_hil import drive_sdo
 from hal_hil.config import ForceSensorConfig
-from hal_hil.drive_sdo import PDO_INVALID, MasterError
+from hal_hil.drive_sdo import PDO_INVALID, MasterError, od_var
 from hal_hil.drives import PDO_TYPES, load_dictionary
 
 if TYPE_CHECKING:
@@ -53,15 +53,10 @@ class SensorPdo:
     codec: struct.Struct
 
 
-def _variable(od: canopen.ObjectDictionary, index: int, sub: int) -> ODVariable:
-    obj = od[index]
-    return obj if isinstance(obj, ODVariable) else obj[sub]
-
-
 def _default(od: canopen.ObjectDictionary, index: int, sub: int) -> Any:
     """An entry's EDS default (None where the EDS gives none or has no such entry)."""
     try:
-        return _variable(od, index, sub).default
+        return od_var(od, index, sub).default
     except KeyError:
         return None
 
@@ -81,7 +76,7 @@ def eds_tpdos(od: canopen.ObjectDictionary, where: str) -> list[SensorPdo]:
             e = int(_default(od, 0x1A00 + n, i) or 0)
             index, sub, bits = e >> 16, (e >> 8) & 0xFF, e & 0xFF
             try:
-                code = PDO_TYPES.get(int(_variable(od, index, sub).data_type or 0))
+                code = PDO_TYPES.get(int(od_var(od, index, sub).data_type or 0))
             except KeyError:
                 code = None
             if code is None or code[1] != bits:
@@ -281,28 +276,11 @@ class ForceSensor:
         self.master.nmt(NMT_START, self.node_id)
         return True
 
-    def _var(self, index: int, sub: int) -> ODVariable:
-        return _variable(self.node.object_dictionary, index, sub)
-
     def _write(self, index: int, sub: int, value: Any) -> None:
-        try:
-            self.node.sdo.download(index, sub, self._var(index, sub).encode_raw(value))
-        except canopen.SdoAbortedError as exc:
-            raise MasterError(f"{self.who} refused 0x{index:04X}:{sub:02X} = {value!r}: "
-                              f"abort 0x{exc.code:08X}") from None
-        except canopen.SdoCommunicationError as exc:
-            raise MasterError(f"{self.who} did not answer 0x{index:04X}:{sub:02X}: "
-                              f"{exc}") from None
+        drive_sdo.write_to(self.node, self.who, index, sub, value)
 
     def _read(self, index: int, sub: int) -> Any:
-        try:
-            return self._var(index, sub).decode_raw(self.node.sdo.upload(index, sub))
-        except canopen.SdoAbortedError as exc:
-            raise MasterError(f"{self.who}: reading 0x{index:04X}:{sub:02X} refused: abort "
-                              f"0x{exc.code:08X}") from None
-        except canopen.SdoCommunicationError as exc:
-            raise MasterError(f"{self.who}: reading 0x{index:04X}:{sub:02X} failed: "
-                              f"{exc}") from None
+        return drive_sdo.read_from(self.node, self.who, index, sub)
 
 
 __all__ = ["AXIS_OBJECTS", "ForceSensor", "SensorPdo", "eds_tpdos"]
