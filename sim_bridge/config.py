@@ -142,6 +142,16 @@ def _get(d: dict, key: str, where: str, path: Path, kind: type | tuple, default:
 NUM = (int, float)
 
 
+def unique_node_id(d: dict, where: str, path: Path, used: set[int]) -> int:
+    """``node_id`` of a joint or sensor entry: 1..127 and not one another entry has."""
+    node_id = _get(d, "node_id", where, path, int, check=lambda v: 1 <= v <= 127,
+                   reason="must be 1..127")
+    if node_id in used:
+        raise ConfigError(path, f"{where}node_id", f"node id {node_id} is used twice")
+    used.add(node_id)
+    return node_id
+
+
 class _JointRanges:
     """The model, loaded on first use (only ``initial_position`` and ``obstacles`` need it:
     a config without them loads without MuJoCo)."""
@@ -251,11 +261,7 @@ def load_rack_config(path: str | Path) -> RackConfig:
         w = f"joints[{i}]."
         if not isinstance(j, dict):
             raise ConfigError(path, f"joints[{i}]", "must be a mapping")
-        node_id = _get(j, "node_id", w, path, int, check=lambda v: 1 <= v <= 127,
-                       reason="must be 1..127")
-        if node_id in seen:
-            raise ConfigError(path, f"{w}node_id", f"node id {node_id} is used twice")
-        seen.add(node_id)
+        node_id = unique_node_id(j, w, path, seen)
         b = _get(j, "brake", w, path, dict)
         g = _get(j, "gains", w, path, dict)
         positive = (lambda v: v > 0, "must be positive")

@@ -19,6 +19,7 @@ from sim_bridge.config import (
     SensorConfig,
     _get,
     _JointRanges,
+    unique_node_id,
 )
 
 
@@ -128,11 +129,7 @@ def sensors(raw: dict, path: Path, model: _JointRanges, used: set[int]
         w = f"sensors[{i}]."
         kind = _get(o, "kind", w, path, str, check=lambda v: v in SENSOR_KINDS,
                     reason=f"must be one of {', '.join(SENSOR_KINDS)}")
-        node_id = _get(o, "node_id", w, path, int, check=lambda v: 1 <= v <= 127,
-                       reason="must be 1..127")
-        if node_id in used:
-            raise ConfigError(path, f"{w}node_id", f"node id {node_id} is used twice")
-        used.add(node_id)
+        node_id = unique_node_id(o, w, path, used)
         site = _get(o, "site", w, path, str)
         if not model.has("site", site):
             raise ConfigError(path, f"{w}site", f"no site {site!r} in {model.model_path.name}")
