@@ -212,7 +212,7 @@ def test_a_path_to_a_frame_that_would_swing_a_joint_past_its_limit_is_refused():
 
 
 def test_a_frame_affixed_to_another_moves_with_it_until_unfixed():
-    pr, prints, _ = run("""FRAME table = FRAME(ROT(Z, 0 deg), VECTOR(1, 0, 0) m), cup;
+    _, prints, _ = run("""FRAME table = FRAME(ROT(Z, 0 deg), VECTOR(1, 0, 0) m), cup;
     cup = table * FRAME(ROT(Z, 90 deg), VECTOR(0, 0.1, 0) m);
     AFFIX cup TO table;
     table = table + VECTOR(0, 0, 0.5) m;      -- the table moves: the cup with it

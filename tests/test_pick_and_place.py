@@ -137,3 +137,22 @@ def test_a_hand_that_faults_while_the_arm_carries_the_block_ends_the_program_bra
         assert_all_disabled(r, wire, nodes=range(1, 7))
         assert all(n.drive.brake.is_closed for n in r.arm.nodes)
     assert not any(x.startswith("placed at") for x in lines)
+
+
+def test_hal_hil_decode_reads_the_sensor_and_the_hand_with_the_robot_config(tmp_path):
+    """The robot config names every node's EDS, the sensor's and the hand's included, so a
+    run's log decodes with the objects' names."""
+    from hal_hil.decode import Decoder, decode_file
+    from hal_hil.decode.eds import eds_map
+    log = tmp_path / "hand.log"
+    with EmbeddedRobot(ROBOT, RACK, candump=log) as r, MotionRuntime.running(r.master) as rt:
+        code = compile_program("OPEN hand TO 60 mm;", "t.al", r.config.joints,
+                               **robot_parts(r.config))
+        ProgramRuntime(code, rt, out=lambda s: None).run(30.0)
+    nodes, default = eds_map(robot=ROBOT)
+    assert nodes[8].name == "ft_sensor.eds" and nodes[7].name == "servo_drive.eds"
+    assert eds_map(rack=RACK)[0][8].name == "ft_sensor.eds"
+    texts = [e.text for e in decode_file(log, Decoder(eds=nodes, default_eds=default))]
+    assert any(t.startswith("TPDO1 node 8: 0x7130:01 AI input PV") for t in texts)
+    assert any(t.startswith("TPDO1 node 7: 0x6041 Statusword") and "(profile position)" in t
+               for t in texts)

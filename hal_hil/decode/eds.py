@@ -16,8 +16,8 @@ import canopen
 import yaml
 
 from hal_hil.config import ConfigError, load_robot_config
+from hal_hil.project import CONFIGS
 
-CONFIGS = Path(__file__).resolve().parent.parent.parent / "configs"
 DEFAULT_EDS = CONFIGS / "servo_drive.eds"
 PROFILE_EDS = {"full": CONFIGS / "servo_drive.eds", "plain": CONFIGS / "plain_drive.eds"}
 
@@ -44,13 +44,20 @@ def load_dictionary(path: str | Path) -> canopen.ObjectDictionary:
         raise EdsError(f"{p}: not a usable EDS: {reason}") from None
 
 
+SENSOR_EDS = {"force_torque": CONFIGS / "ft_sensor.eds"}  # a rack's sensors: kind -> EDS
+
+
 def eds_from_robot_config(path: str | Path) -> dict[int, Path]:
-    """node id -> EDS of each joint of a hal_hil robot config (``joints[].eds``)."""
+    """node id -> EDS of each drive of a hal_hil robot config (``joints[].eds``, the
+    ``hand:``'s) and of its ``force_sensor:``."""
     try:
         cfg = load_robot_config(path)
     except ConfigError as exc:
         raise EdsError(str(exc)) from None
-    return {j.node_id: j.eds for j in cfg.joints}
+    out = {j.node_id: j.eds for j in cfg.drives}
+    if cfg.force_sensor is not None:
+        out[cfg.force_sensor.node_id] = cfg.force_sensor.eds
+    return out
 
 
 def eds_from_rack_config(path: str | Path) -> dict[int, Path]:
@@ -75,6 +82,10 @@ def eds_from_rack_config(path: str | Path) -> dict[int, Path]:
             raise EdsError(f"{p}: joints[{i}].profile: must be one of "
                            f"{', '.join(PROFILE_EDS)}, got {profile!r}")
         out[node] = PROFILE_EDS[profile]
+    for sensor in raw.get("sensors") or []:  # (the rack checks them itself)
+        node = sensor.get("node_id") if isinstance(sensor, dict) else None
+        if isinstance(node, int) and sensor.get("kind") == "force_torque":
+            out[node] = SENSOR_EDS["force_torque"]
     return out
 
 
