@@ -274,7 +274,8 @@ ERRORS = [
                               "position"),
     ("PRINT FOO(1);", 1, 7, "unknown function 'FOO' (the functions are THETA, VELOCITY, "
                             "TORQUE, ERROR, TIME, SIGNALS, ABS, MIN, MAX, FRAME, ROT, "
-                            "VECTOR, INV, POS, ORIENT, NORM, FORCE, MOMENT)"),
+                            "VECTOR, INV, POS, ORIENT, NORM, FORCE, MOMENT, GRIP, "
+                            "OPENING)"),
     ("EVENT e;\nEVENT e;", 2, 7, "'e' is already declared as an event at 1:7"),
     ("SCALAR j1_waist;", 1, 8, "'j1_waist' is already declared as a joint of the robot"),
     ("GROUP arm = j1_waist;", 1, 7, "'arm' is already declared as the group of all the "

@@ -56,6 +56,10 @@ def test_the_example_puts_the_block_where_the_program_said_held_by_friction_alon
     assert np.hypot(position[0] - 0.9, position[1] - 0.2) < 0.003, position
     assert position[2] == pytest.approx(0.42, abs=0.001)  # on the table top (0.40) + 0.02
     assert abs(quat[0]) > 0.9995  # upright, barely turned (< 3 deg)
+    # CENTER held the block with the grip asked for, the fingers the block's width apart
+    holding = next(p for p in prints if p.startswith("holding with")).split()
+    assert float(holding[2]) == pytest.approx(20.0, rel=0.15)
+    assert float(holding[6]) == pytest.approx(0.04, abs=0.002)
     # carried: the wrist felt the hand and the block hanging from it (0.62 kg)
     carried = next(p for p in prints if p.startswith("carrying"))
     assert float(carried.split()[4]) == pytest.approx(-0.62 * 9.81, abs=0.3)

@@ -14,6 +14,7 @@ OPEN hand TO 70 mm;
 MOVE ARM TO block WITH APPROACH = 100 mm WHERE DURATION = 1 s WITH DURATION = 3 s;
 CENTER hand WITH FORCE = 20 N;                        -- close until the fingers hold it
 AFFIX block TO hand;                                  -- from now on block moves with the hand
+PRINT "holding with", GRIP(hand), "N, the fingers", OPENING(hand), "m apart";
 MOVE ARM TO place WITH DEPARTURE = 100 mm WHERE DURATION = 1 s
   VIA (place + VECTOR(0, 0, 100) mm) WHERE DURATION = 1.5 s
     THEN PRINT "carrying: the wrist feels", FORCE(X), "N along the hand"

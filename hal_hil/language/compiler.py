@@ -282,15 +282,19 @@ class _Compiler(MoveCompiler):
             self.stmt(s.otherwise, group, declared)
         self.place(done)
 
-    def hand(self, s: syn.HandStmt) -> None:
-        """OPEN, CLOSE, CENTER: a move of the hand's own drive; the process waits for it."""
-        decl = self.names.get(s.hand.name.lower())
+    def hand_name(self, e: Ident | Name) -> str:
+        decl = self.names.get(e.name.lower())
         if decl is None:
             hands = f"the hand is {self.hands[0]}" if self.hands else \
                 "the robot config has no hand:"
-            raise self.err(s.hand.pos, f"unknown hand '{s.hand.name}' ({hands})")
+            raise self.err(e.pos, f"unknown hand '{e.name}' ({hands})")
         if decl.kind != "hand":
-            raise self.err(s.hand.pos, f"'{s.hand.name}' is {_ARTICLE[decl.kind]}, not a hand")
+            raise self.err(e.pos, f"'{e.name}' is {_ARTICLE[decl.kind]}, not a hand")
+        return decl.canon
+
+    def hand(self, s: syn.HandStmt) -> None:
+        """OPEN, CLOSE, CENTER: a move of the hand's own drive; the process waits for it."""
+        canon = self.hand_name(s.hand)
         width = force = None
         if s.width is not None:
             if s.action == "CENTER":
@@ -307,7 +311,7 @@ class _Compiler(MoveCompiler):
             if force.dim != u.FORCE or (force.const is not None and force.const <= 0):
                 raise self.err(s.force.pos, f"a grip force is a positive force, got "
                                             f"{s.force.text}")
-        self.emit("HAND", s.action, decl.canon, width.tree if width else None,
+        self.emit("HAND", s.action, canon, width.tree if width else None,
                   force.tree if force else None, pos=s.pos)
 
     def affix(self, s: syn.Affix) -> None:

@@ -24,6 +24,7 @@ from hal_hil.language.syntax import CompileError
 from hal_hil.language.tree import Bin, Call, Expr, Name, Num, Pos, Unary
 from hal_hil.runtime.expressions import (
     FUNCTIONS,
+    HAND_FUNCTIONS,
     JOINT_FUNCTIONS,
     SENSOR_FUNCTIONS,
     ProgramError,
@@ -147,6 +148,9 @@ class _Constant:
     def sensor(self, quantity: str, axis: int) -> float:
         raise AssertionError(quantity)
 
+    def hand_value(self, quantity: str, hand: str) -> float:
+        raise AssertionError(quantity)
+
 
 _COMPARE = {"<", "<=", ">", ">=", "==", "!="}
 
@@ -166,6 +170,10 @@ class ExpressionChecker:
 
     def event(self, e: Name) -> int:
         """The index of a declared event (the compiler's)."""
+        raise NotImplementedError
+
+    def hand_name(self, e: Name) -> str:
+        """The hand a GRIP or OPENING names (the compiler's)."""
         raise NotImplementedError
 
     def uses_sensor(self, e: Call) -> None:
@@ -286,6 +294,11 @@ class ExpressionChecker:
             self.uses_sensor(e)
             return Val(("call", fn, (("axis", "xyz".index(axis)),)),
                        FORCE if fn == "FORCE" else TORQUE)
+        if fn in HAND_FUNCTIONS:
+            if len(args) != 1 or not isinstance(args[0], Name):
+                raise self.err(e.pos, f"{fn} takes the hand, as in {fn}(hand)")
+            return Val(("call", fn, (("hand", self.hand_name(args[0])),)),
+                       FORCE if fn == "GRIP" else LENGTH)
         if fn == "SIGNALS":
             if len(args) != 1 or not isinstance(args[0], Name):
                 raise self.err(e.pos, "SIGNALS takes one event, as in SIGNALS(ready)")
@@ -296,7 +309,7 @@ class ExpressionChecker:
             return Val(("call", "TIME", ()), TIME)
         if fn not in FUNCTIONS:
             names = ", ".join((*JOINT_FUNCTIONS, "TIME", "SIGNALS", *FUNCTIONS,
-                               *geometry.FUNCTIONS, *SENSOR_FUNCTIONS))
+                               *geometry.FUNCTIONS, *SENSOR_FUNCTIONS, *HAND_FUNCTIONS))
             raise self.err(e.pos, f"unknown function '{e.name}' (the functions are {names})")
         arity = FUNCTIONS[fn][0]
         if len(args) != arity:

@@ -173,6 +173,8 @@ def show_expr(x: Expr) -> str:
         return f"event#{x[1]}"
     if kind == "axis":
         return "XYZ"[x[1]]
+    if kind == "hand":
+        return x[1]
     if kind == "bin":
         return f"({show_expr(x[2])} {x[1]} {show_expr(x[3])})"
     if kind == "not":

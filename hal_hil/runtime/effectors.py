@@ -77,3 +77,9 @@ class Effectors:
         if self.sensor.stale:
             raise ProgramError(f"{quantity}(): the force sensor's sample is stale")
         return self.sensor.force(axis) if quantity == "FORCE" else self.sensor.torque(axis)
+
+    def hand_value(self, quantity: str) -> float:
+        """GRIP (N, squeezing positive) or OPENING (m) from the hand drive's last report."""
+        if self.hand is None:
+            raise ProgramError(f"{quantity}(): the robot config has no hand:")
+        return self.hand.grip_force() if quantity == "GRIP" else self.hand.width()

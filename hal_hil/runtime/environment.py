@@ -66,3 +66,6 @@ class ProgramEnvironment:
 
     def sensor(self, quantity: str, axis: int) -> float:
         return self.effectors.read(quantity, axis)
+
+    def hand_value(self, quantity: str, hand: str) -> float:
+        return self.effectors.hand_value(quantity)

@@ -12,7 +12,8 @@ Forms (values in SI units: rad or m, s, N m; a condition is a number, 0 false, e
   began, ``SIGNALS(e)`` signals of event e not yet taken by a WAIT (its argument
   ``("event", index)``: a monitor can watch for an event without taking it), ``ABS(x)``,
   ``MIN(a, b)``, ``MAX(a, b)``; ``FORCE(a)``, ``MOMENT(a)`` the wrist sensor's force (N) and
-  moment (N m) along its axis a (``("axis", 0|1|2)``: X, Y, Z).
+  moment (N m) along its axis a (``("axis", 0|1|2)``: X, Y, Z); ``GRIP(h)``, ``OPENING(h)`` the
+  hand's grip force (N) and opening (m) (``("hand", name)``).
 * frames (issue 12): ``("vec", (x, y, z))`` a constant vector (the axes X, Y, Z);
   ``FRAME(r, v)``, ``ROT(axis, angle)``, ``VECTOR(x, y, z)``, ``INV(f)``, ``POS(f)``,
   ``ORIENT(f)``, ``NORM(v)`` (``GEOMETRY``). At run time a vector is a numpy array of 3, a
@@ -51,9 +52,14 @@ class Environment(Protocol):
         """FORCE or MOMENT along the wrist sensor's axis 0, 1, 2 (N, N m)."""
         ...
 
+    def hand_value(self, quantity: str, hand: str) -> float:
+        """GRIP (N) or OPENING (m) of the hand."""
+        ...
+
 
 JOINT_FUNCTIONS = ("THETA", "VELOCITY", "TORQUE", "ERROR")
 SENSOR_FUNCTIONS = ("FORCE", "MOMENT")  # the wrist force/torque sensor, its own axes
+HAND_FUNCTIONS = ("GRIP", "OPENING")  # the hand's grip force (N) and opening (m)
 FUNCTIONS = {"ABS": (1, abs), "MIN": (2, min), "MAX": (2, max)}
 GEOMETRY: dict[str, tuple[int, Callable]] = {
     "FRAME": (2, lambda r, v: Frame(r.rotation, v)),
@@ -107,6 +113,8 @@ def evaluate(x: Expr, env: Environment) -> Any:
             return float(env.signals(args[0][1]))
         if name in SENSOR_FUNCTIONS:
             return env.sensor(name, args[0][1])
+        if name in HAND_FUNCTIONS:
+            return env.hand_value(name, args[0][1])
         arity, fn = FUNCTIONS[name] if name in FUNCTIONS else GEOMETRY[name]
         if len(args) != arity:
             raise ProgramError(f"{name} takes {arity} argument{'s' * (arity > 1)}")
