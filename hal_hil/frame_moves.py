@@ -46,6 +46,39 @@ class FrameVia:
     then_tag: int = 0
 
 
+def deproached(start_frame: Frame, vias: Sequence[FrameVia], *, departure: float = 0.0,
+               departure_ms: int = 500, approach: float = 0.0, approach_ms: int = 500,
+               tool_axis: Sequence[float] = TOOL_AXIS) -> list[FrameVia]:
+    """The seed's list of frames: the start's deproach (if ``departure``), the vias, the
+    goal's deproach (if ``approach``), the goal."""
+    if not vias:
+        raise ValueError("a GO table of frames needs at least one frame")
+    if departure < 0 or approach < 0:
+        raise ValueError("approach and departure are distances: not negative")
+    frames: list[FrameVia] = []
+    if departure > 0:
+        frames.append(FrameVia(start_frame.along(tool_axis, -departure), "departure",
+                               departure_ms))
+    frames.extend(vias[:-1])
+    last = vias[-1]
+    if approach > 0:
+        frames.append(FrameVia(last.frame.along(tool_axis, -approach),
+                               f"approach of {last.name}", approach_ms))
+    frames.append(last)
+    return frames
+
+
+def solve_frames(start: Sequence[float], frames: Sequence[FrameVia], solve: Solve) -> GoTable:
+    """Each frame solved nearest the joint values of the one before (the start's first)."""
+    near = list(start)
+    joint_vias = []
+    for fv in frames:
+        q = solve(fv.frame, near, fv.name)
+        joint_vias.append(Via(tuple(float(x) for x in q), fv.duration_ms, fv.then_tag))
+        near = list(q)
+    return GoTable(tuple(float(x) for x in start), tuple(joint_vias))
+
+
 def go_table_of_frames(start: Sequence[float], vias: Sequence[FrameVia], solve: Solve,
                        forward: Callable[[Sequence[float]], Frame], *,
                        departure: float = 0.0, departure_ms: int = 500,
@@ -54,27 +87,9 @@ def go_table_of_frames(start: Sequence[float], vias: Sequence[FrameVia], solve: 
     """The joint GO table through ``vias`` from joint values ``start``. ``solve`` is an inverse
     kinematics (e.g. ``StanfordArmIK.inverse`` wrapped) and ``forward`` the tool frame of
     joint values."""
-    if not vias:
-        raise ValueError("a GO table of frames needs at least one frame")
-    if departure < 0 or approach < 0:
-        raise ValueError("approach and departure are distances: not negative")
-    frames: list[FrameVia] = []
-    if departure > 0:
-        frames.append(FrameVia(forward(start).along(tool_axis, -departure), "departure",
-                               departure_ms))
-    frames.extend(vias[:-1])
-    last = vias[-1]
-    if approach > 0:
-        frames.append(FrameVia(last.frame.along(tool_axis, -approach),
-                               f"approach of {last.name}", approach_ms))
-    frames.append(last)
-    near = list(start)
-    joint_vias = []
-    for fv in frames:
-        q = solve(fv.frame, near, fv.name)
-        joint_vias.append(Via(tuple(float(x) for x in q), fv.duration_ms, fv.then_tag))
-        near = list(q)
-    return GoTable(tuple(float(x) for x in start), tuple(joint_vias))
+    return solve_frames(start, deproached(forward(start), vias, departure=departure,
+                                          departure_ms=departure_ms, approach=approach,
+                                          approach_ms=approach_ms, tool_axis=tool_axis), solve)
 
 
 def stanford_solver(ik: StanfordArmIK) -> Solve:

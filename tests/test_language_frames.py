@@ -244,3 +244,61 @@ def test_affixing_in_a_circle_stops_the_program_naming_the_place():
     with pytest.raises(ProgramError, match=r"^t\.al:2:5: AFFIX b TO a: a is carried by b$"):
         run("""FRAME a, b; AFFIX a TO b;
     AFFIX b TO a;""")
+
+
+def _planned_deviation(go, a, b, steps: int = 40) -> float:
+    """The planned tool path's largest distance from the segment a-b (dense samples)."""
+    from hal_hil.trajectory import location_tables
+    tables = location_tables(go)
+    worst = 0.0
+    for seg in range(len(go.vias)):
+        for s in np.linspace(0.0, 1.0, steps):
+            p = KIN.forward([float(t[seg].position(s)) for t in tables]).position
+            ab = b - a
+            t = min(1.0, max(0.0, float((p - a) @ ab) / float(ab @ ab)))
+            worst = max(worst, float(np.linalg.norm(p - (a + ab * t))))
+    return worst
+
+
+def test_a_straight_move_keeps_the_tool_on_the_line_by_adding_vias():
+    text = f"""{READY}
+    FRAME a = FRAME({DOWN}, VECTOR(900, -100, 450) mm), b = a + VECTOR(0, 300, 0) mm;
+    MOVE ARM TO a WITH DURATION = 1.5 s;
+    MOVE ARM TO b THEN PRINT "at b" WITH STRAIGHT = 2 mm WITH DURATION = 2 s;
+    MOVE ARM TO a WITH DURATION = 2 s;"""
+    pr, prints, _ = run(text)
+    _, _, straight, curved = pr.history
+    a, b = np.array([0.9, -0.1, 0.45]), np.array([0.9, 0.2, 0.45])
+    go = straight.move.go
+    assert len(go.vias) > 1  # vias were added
+    assert [v.frame for v in go.vias][-1] == 2 and set(v.frame for v in go.vias[:-1]) == {0}
+    assert sum(v.duration_ms for v in go.vias) == 2000
+    assert _planned_deviation(go, a, b) < 0.002 + 1e-4  # (checked at quarter points)
+    # the same segment without STRAIGHT (back from b to a) bows further than that (12 mm)
+    assert _planned_deviation(curved.move.go, b, a) > 0.008
+    assert prints == ["at b"] and straight.thens[-1] is not None
+    assert set(straight.device.status().values()) == {STARTED | TERMINATED}
+
+
+@pytest.mark.parametrize(("text", "reason"), [
+    ("MOVE ARM TO (0 deg, 0 deg, 0 mm, 0 deg, 0 deg, 0 deg) WITH STRAIGHT = 1 mm "
+     "WITH DURATION = 1 s;", "WITH STRAIGHT needs a move TO a frame (it keeps the tool on the "
+                             "line between frames)"),
+    ("FRAME f; MOVE ARM TO f WITH STRAIGHT = 1 s WITH DURATION = 1 s;",
+     "a STRAIGHT deviation is a positive length, got 1 s"),
+    ("FRAME f; MOVE ARM TO f WITH STRAIGHT = 1 mm WITH STRAIGHT = 2 mm WITH DURATION = 1 s;",
+     "WITH STRAIGHT is given twice"),
+])
+def test_straight_moves_the_compiler_refuses(text, reason):
+    with pytest.raises(CompileError) as e:
+        compile_(text)
+    assert e.value.reason == reason
+
+
+def test_a_line_the_arm_cannot_follow_closely_enough_is_refused_naming_the_frame():
+    with pytest.raises(ProgramError, match=r"^t\.al:4:5: b: the tool cannot keep within "
+                                           r"0\.001 mm of the straight line there"):
+        run(f"""{READY}
+    FRAME a = FRAME({DOWN}, VECTOR(900, -100, 450) mm), b = a + VECTOR(0, 300, 0) mm;
+    MOVE ARM TO a WITH DURATION = 1.5 s;
+    MOVE ARM TO b WITH STRAIGHT = 0.001 mm WITH DURATION = 2 s;""")

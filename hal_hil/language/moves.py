@@ -54,6 +54,7 @@ class MoveCompiler(u.ExpressionChecker):
         vias: list[ViaSpec] = []
         totals: list[tuple[syn.WithDuration, u.Val]] = []
         deproach: dict[bool, DeproachSpec] = {}
+        straight: list[u.Val] = []
         ons: list[int] = []
         goal = self.point(s.goal, "goal", group, joints, to_frames)
         durations: list[Segment] = [(s.goal, goal[1])]
@@ -66,6 +67,8 @@ class MoveCompiler(u.ExpressionChecker):
                 if totals:
                     raise self.err(c.pos, "WITH DURATION is given twice")
                 totals.append((c, self.time(c.value)))
+            elif isinstance(c, syn.Straight):
+                straight.append(self.straight(c, to_frames, bool(straight)))
             elif isinstance(c, syn.Deproach):
                 spec_d, dur = self.deproach(c, to_frames, deproach)
                 deproach[c.approach] = spec_d
@@ -77,7 +80,8 @@ class MoveCompiler(u.ExpressionChecker):
         self.check_durations(s, durations, totals[0] if totals else None)
         m = self.b.move(MoveSpec(group, (*vias, goal[0]),
                                  totals[0][1].tree if totals else None, s.pos, to_frames,
-                                 deproach.get(False), deproach.get(True)))
+                                 deproach.get(False), deproach.get(True),
+                                 straight[0].tree if straight else None))
         self.emit("PREPARE_MOVE", m, pos=s.pos)
         for k in ons:
             self.emit("WAIT_ENABLE", k, pos=s.pos)
@@ -133,6 +137,18 @@ class MoveCompiler(u.ExpressionChecker):
             raise self.err(c.distance.pos, f"an {word} must be positive, got {c.distance.text}")
         dur = self.time(c.duration) if c.duration is not None else None
         return DeproachSpec(d.tree, dur.tree if dur else None, c.pos), dur
+
+    def straight(self, c: syn.Straight, to_frames: bool, twice: bool) -> u.Val:
+        if not to_frames:
+            raise self.err(c.pos, "WITH STRAIGHT needs a move TO a frame (it keeps the tool on "
+                                  "the line between frames)")
+        if twice:
+            raise self.err(c.pos, "WITH STRAIGHT is given twice")
+        d = self.number(self.expr(c.deviation), c.deviation, "a STRAIGHT deviation")
+        if d.dim != u.LENGTH or (d.const is not None and d.const <= 0):
+            raise self.err(c.deviation.pos, f"a STRAIGHT deviation is a positive length, got "
+                                            f"{c.deviation.text}")
+        return d
 
     def coordinate(self, c: syn.Expr, j: JointConfig, kind: str) -> u.Val:
         v = self.number(self.expr(c), c, f"a {kind} coordinate")

@@ -44,6 +44,7 @@ from hal_hil.language.tree import (
     ScalarDecl,
     Stop,
     Str,
+    Straight,
     Switch,
     Unary,
     ValueDecl,
@@ -56,7 +57,7 @@ KEYWORDS = frozenset((
     "ENABLE", "DISABLE", "GROUP", "EVENT", "SCALAR", "SIGNAL", "WAIT", "STOP", "PAUSE", "IF",
     "ELSE", "WHILE", "PRINT", "BEGIN", "END", "COBEGIN", "COEND", "AND", "OR", "NOT", "COMMENT",
     "FRAME", "VECTOR", "ROT", "APPROACH", "DEPARTURE", "OPEN", "CLOSE", "CENTER", "FORCE",
-    "AFFIX", "UNFIX"))
+    "AFFIX", "UNFIX", "STRAIGHT"))
 UNIT_LIST = "deg, rad, mm, cm, m, ms, s, sec, N*m, Nm, N"  # the spellings the UNIT token takes
 
 
@@ -185,6 +186,9 @@ class _ToAst(Transformer):
         rest = _drop(ch)
         where = rest[1][1] if len(rest) > 1 else None
         return Deproach(approach, rest[0], where, _pos(meta))
+
+    def with_straight(self, meta, ch):
+        return Straight(_drop(ch)[0], _pos(meta))
 
     def with_duration(self, meta, ch):
         return WithDuration(ch[-1], _pos(meta))

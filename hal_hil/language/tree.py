@@ -136,11 +136,19 @@ class Deproach:
 
 
 @dataclass(frozen=True)
+class Straight:
+    """WITH STRAIGHT = d: the tool within d of the straight line between the move's frames."""
+
+    deviation: Expr
+    pos: Pos  # of WITH
+
+
+@dataclass(frozen=True)
 class Move(Stmt):
     group: Ident
     goal: Point
     # in source order; a Point is a VIA
-    clauses: tuple[Point | WithDuration | Deproach | OnClause, ...]
+    clauses: tuple[Point | WithDuration | Deproach | Straight | OnClause, ...]
 
 
 @dataclass(frozen=True)

@@ -109,6 +109,7 @@ class MoveSpec:
     to_frames: bool = False  # the vias are frames: prepare move solves them (issue 12)
     departure: DeproachSpec | None = None
     approach: DeproachSpec | None = None
+    straight: Expr | None = None  # WITH STRAIGHT: the tool's largest deviation (m) from the line
 
     def segments(self) -> tuple[ViaSpec | DeproachSpec, ...]:
         """What gives each segment of the GO table its duration, in the table's order (what
@@ -192,7 +193,8 @@ def _show_arg(code: Code, name: str, value: Any) -> str:
         if not spec.to_frames:
             return f"move#{value} {spec.group} ({len(spec.vias)} vias)"
         extra = "".join(f", {w}" for w, d in (("departure", spec.departure),
-                                              ("approach", spec.approach)) if d)
+                                              ("approach", spec.approach),
+                                              ("straight", spec.straight)) if d)
         return f"move#{value} {spec.group} to frames ({len(spec.vias)} vias{extra})"
     if name == "monitor":
         return f"monitor#{value} {code.monitors[value].name}"

@@ -22,14 +22,16 @@ from typing import Any
 from hal_hil.frame_moves import (
     TOOL_AXIS,
     FrameVia,
-    go_table_of_frames,
+    deproached,
     numeric_solver,
+    solve_frames,
     stanford_solver,
 )
 from hal_hil.frames import Frame
 from hal_hil.kinematics import ArmKinematics, KinematicsError, StanfordArmIK
 from hal_hil.runtime.code import Code, MoveSpec
 from hal_hil.runtime.expressions import Environment, ProgramError, evaluate
+from hal_hil.straight import straight_go_table
 from hal_hil.trajectory import GoTable, Via
 
 
@@ -111,20 +113,27 @@ class FramePlanner:
         k = 1 if dep else 0
         frame_vias = [FrameVia(f, v.name, m) for f, v, m in
                       zip(frames, spec.vias, ms[k:k + len(frames) - 1] + ms[-1:], strict=True)]
-        try:
-            go = go_table_of_frames(here, frame_vias, self.solve, self.kin.forward,
-                                    departure=depart, departure_ms=ms[0],
-                                    approach=approach, approach_ms=ms[-2] if app else 0,
-                                    tool_axis=TOOL_AXIS)
-        except KinematicsError as exc:
-            raise ProgramError(str(exc)) from None
+        frame_list = deproached(self.kin.forward(here), frame_vias, departure=depart,
+                                departure_ms=ms[0], approach=approach,
+                                approach_ms=ms[-2] if app else 0, tool_axis=TOOL_AXIS)
         ids = ([0] if dep else []) + [v.frame for v in spec.vias[:-1]] \
             + ([spec.vias[-1].frame] if app else []) + [spec.vias[-1].frame]
-        vias = tuple(Via(v.positions, v.duration_ms, i + 1, fid)
-                     for i, (v, fid) in enumerate(zip(go.vias, ids, strict=True)))
         thens = ([None] if dep else []) + [v.then for v in spec.vias[:-1]] \
             + ([None] if app else []) + [spec.vias[-1].then]
-        return Prepared(GoTable(go.start, vias), _cumulative(durations), thens)
+        try:
+            if spec.straight is None:
+                go, ends = solve_frames(here, frame_list, self.solve), list(range(len(ids)))
+            else:
+                go, ends = straight_go_table(here, frame_list, self.solve, self.kin.forward,
+                                             float(evaluate(spec.straight, env)))
+        except KinematicsError as exc:
+            raise ProgramError(str(exc)) from None
+        at_end = dict(zip(ends, range(len(ids)), strict=True))  # via -> the frame it ends
+        vias = tuple(Via(v.positions, v.duration_ms, i + 1,
+                         ids[at_end[i]] if i in at_end else 0) for i, v in enumerate(go.vias))
+        return Prepared(GoTable(go.start, vias),
+                        _cumulative([v.duration_ms * 1e-3 for v in go.vias]),
+                        [thens[at_end[i]] if i in at_end else None for i in range(len(vias))])
 
     @staticmethod
     def _frame(x: tuple, name: str, env: Environment) -> Frame:
