@@ -75,6 +75,9 @@ class NullMachine:
     def print(self, text: str) -> None:
         pass
 
+    def disabled(self, monitor: int) -> None:
+        pass
+
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         pass
 

@@ -76,8 +76,9 @@ class Hand:
         self._phase_k = 0  # the SYNC at which the phase began (or a controlword went out)
         self._cw_state: cia402.State | None = None  # the state an enabling word was sent in
         self._enabled_k: int | None = None  # the SYNC Operation enabled was first seen at
-        # started after a stop_drives: its own enabling word ends the master's stopping
-        self._after_stop = False
+        # stop_drives calls when the action began: one more since ends it (one before it does
+        # not: an action may start after a stop, its enabling word ends the master's stopping)
+        self._stops_at_start = 0
         period = master.cfg.sync_period_us * 1e-6
         self._period = period
         self._widths: deque[float] = deque(maxlen=max(2, math.ceil(cfg.stall_ms * 1e-3
@@ -192,7 +193,7 @@ class Hand:
         k = self.master.sync_count
         self._deadline_k = k + math.ceil(self.cfg.timeout_ms * 1e-3 / self._period)
         self._phase, self._phase_k, self._cw_state = ENABLING, k, None
-        self._after_stop = self.master.stopping
+        self._stops_at_start = self.master.stops
         self._widths.clear()
         if self._rpdo4 is None:  # no PDO for it: by SDO now (from the caller, not a callback)
             drive_sdo.write(self.link, MAX_TORQUE, 0, self._permille(force))
@@ -237,9 +238,7 @@ class Hand:
 
     def _trouble(self) -> str | None:
         lk = self.link
-        if not self.master.stopping:
-            self._after_stop = False
-        elif not self._after_stop:
+        if self.master.stops != self._stops_at_start:
             return f"{self.who}: {self.action} ended: the host is stopping the drives"
         if lk.lost:
             return f"{self.who}: drive lost" + (f" ({lk.lost_why})" if lk.lost_why else "")

@@ -159,6 +159,7 @@ class Master:
         self.any_reboot = False  # a drive has booted again mid-run, at some time
         self.running = False
         self.stopping = False  # stop_drives has begun: the devices' callbacks are off
+        self.stops = 0  # stop_drives calls so far
         self.closed = False
         self.was_enabled = False  # a controlword that may enable a drive has gone out
         # the hand (its drive is in ``joints``: watched and stopped as theirs), the F/T sensor
@@ -407,6 +408,7 @@ class Master:
         wait to see a state with the power off (the drive applies its brake before it leaves
         Operation enabled or Quick stop active). Returns what could not be confirmed, one line
         per drive; never raises for a drive that does not answer."""
+        self.stops += 1  # (an action begun before this call is ended by it: hal_hil/hand.py)
         links = [lk for lk in self.joints.values() if lk.commanded]
         if not links or self.closed:
             return []

@@ -387,3 +387,18 @@ def test_the_hands_drive_keys_it_cannot_use_are_refused(tmp_path):
                                        "drive: {feed_forward: torque, brake_open_bit: 14,"))
     with pytest.raises(ConfigError, match=r"hand\.drive\.feed_forward: not used by the hand"):
         load_robot_config(p)
+
+
+def test_a_second_stop_right_after_a_hand_action_began_still_leaves_the_hand_off(bench):
+    """stop_drives (a program's error), the hand asked to open, stop_drives again before the
+    next SYNC (Ctrl-C): the action is ended by the second stop, not let through to enable
+    the drive after it (the hand's drive ends disabled, its brake closed)."""
+    from firmware_model.cia402 import State
+    m = bench.start()
+    assert m.stop_drives() == []
+    bench.hand.open()
+    m.stop_drives()
+    bench.clock.sleep(0.5)
+    node = bench.hand_node
+    assert node.drive.sm.state is State.SWITCH_ON_DISABLED and node.drive.brake.is_closed
+    assert "the host is stopping the drives" in (bench.hand.failed or "")

@@ -56,6 +56,9 @@ class FakeMachine:
     def print(self, text: str) -> None:
         self.printed.append(text)
 
+    def disabled(self, monitor: int) -> None:
+        pass
+
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         self.calls.append(("owner", onid.opc, p.pid))
 

@@ -59,8 +59,8 @@ def test_frame_values_compute_as_al_frames():
         "(0.91, 0, 0.45)",
         "(6.12323e-17, 1, 0)",
         "(0, 0.05, 0)",
-        "(-0, -1, 6.12323e-17)",
-    ] or prints
+        "(-6.12323e-17, 6.12323e-17, 1)",  # RotY(90) RotZ(90) takes y to z
+    ], prints
     assert not pr.failures
 
 
@@ -302,3 +302,30 @@ def test_a_line_the_arm_cannot_follow_closely_enough_is_refused_naming_the_frame
     FRAME a = FRAME({DOWN}, VECTOR(900, -100, 450) mm), b = a + VECTOR(0, 300, 0) mm;
     MOVE ARM TO a WITH DURATION = 1.5 s;
     MOVE ARM TO b WITH STRAIGHT = 0.001 mm WITH DURATION = 2 s;""")
+
+
+@pytest.mark.parametrize("clause", ["WITH APPROACH = d", "WITH DEPARTURE = d",
+                                    "WITH APPROACH = d WITH STRAIGHT = 1 mm"])
+def test_a_deproach_that_is_zero_when_the_move_runs_is_refused(clause):
+    """(A zero distance would drop a segment that has its own time and THEN position.)"""
+    with pytest.raises(ProgramError, match=r"^t\.al:4:5: (an APPROACH|a DEPARTURE) must be "
+                                           r"positive, got 0 m$"):
+        run(f"""{READY}
+    SCALAR d = 0 mm;
+    FRAME place = FRAME({DOWN}, VECTOR(900, 0, 450) mm);
+    MOVE ARM TO place {clause} WITH DURATION = 2 s;""")
+
+
+def test_what_counts_as_a_constant_frame_before_the_program_runs():
+    """Only a frame the program never changes is checked before it runs: a variable assigned
+    by a statement, or changed later, waits for prepare move (these programs run, their first
+    moves reachable); a frame changed in a loop is not taken for a constant either."""
+    _, prints, _ = run(f"""{READY}
+    SCALAR x = 900;
+    FRAME f = FRAME({DOWN}, VECTOR(x, 0, 450) mm), g = f;
+    MOVE ARM TO f WITH DURATION = 1.5 s;
+    x = 2500;                                   -- f stays as it was made
+    WHILE NORM(POS(g) - POS(f)) < 50 mm DO g = g + VECTOR(0, 10, 0) mm;
+    MOVE ARM TO g WITH DURATION = 1 s;
+    PRINT POS(g);""")
+    assert prints == ["(0.9, 0.05, 0.45)"]

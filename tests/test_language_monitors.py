@@ -168,3 +168,53 @@ def test_a_trip_the_program_did_not_arm_still_stops_the_device_as_a_drive_failur
             pr.run(timeout_s=30)
     (rec,) = pr.history
     assert rec.device.stopped_by == "hardware monitor 3 of j1_waist tripped (EMCY 0xFF23)"
+
+
+def test_a_drive_checked_monitor_whose_stop_is_of_other_joints_only_reports():
+    """STOP j2_shoulder on a waist condition: the drive must not quick-stop the waist (it is
+    not in the STOP's group); its report fires the monitor, the host stops j2's devices
+    (none here), and the waist's move goes on to its goal."""
+    pr, lines, wire, *_ = run("""MOVE j1_waist TO (0.4 rad) WITH DURATION = 1 s
+      ON THETA(j1_waist) > 0.2 rad DO STOP j2_shoulder;
+    PRINT "at", THETA(j1_waist);""")
+    assert any(x.endswith("its hardware monitor 0 (report)") for x in lines)
+    (r,) = pr.history
+    assert r.device.status() == {"j1_waist": STARTED | TERMINATED}
+    at = next(x for x in lines if x.startswith("at "))
+    assert float(at.split()[1]) == pytest.approx(0.4, abs=0.002)
+    assert emcys(wire, 1) == [0xFF20]
+
+
+def test_the_drives_bits_are_cleared_and_the_trip_hook_gone_when_the_program_ends():
+    """A monitor still enabled at the end, or disabled by the last statement: no drive keeps
+    checking it for a later move, and the ended program takes no further trip."""
+    for text in ("""MONITOR far: ON THETA(j1_waist) > 0.25 rad DO STOP ARM;
+        ENABLE far; MOVE j1_waist TO (0.2 rad) WITH DURATION = 0.5 s;""",
+                 """MONITOR far: ON THETA(j1_waist) > 0.25 rad DO STOP ARM;
+        ENABLE far; MOVE j1_waist TO (0.2 rad) WITH DURATION = 0.5 s; DISABLE far;"""):
+        with EmbeddedRobot() as r, MotionRuntime.running(r.master) as rt:
+            ProgramRuntime(compile_program(text, "t.al", r.config.joints), rt,
+                           out=lambda s: None).run(30)
+            assert r.arm.nodes[0].store.value(0x2810) == 0
+            assert rt.on_trip is None
+
+
+def test_a_drive_that_boots_again_mid_program_gets_the_programs_monitors_back():
+    """An NMT reset empties the drive's monitor table: the runtime defines the program's
+    monitors again when it re-configures the drive, so the guard still stops the move."""
+    lines: list[str] = []
+    with EmbeddedRobot() as r:
+        def out(text: str) -> None:
+            lines.append(text)
+            if text == "reset":
+                r.master.nmt(0x81, 1)  # reset node 1
+        with MotionRuntime.running(r.master) as rt:
+            ProgramRuntime(compile_program("""MONITOR far: ON THETA(j1_waist) > 0.25 rad
+                DO STOP ARM;
+            PRINT "reset"; PAUSE 0.5 s;
+            ENABLE far;
+            MOVE j1_waist TO (0.4 rad) WITH DURATION = 1 s;""", "t.al", r.config.joints),
+                rt, out=out).run(30)
+            assert r.arm.nodes[0].drive.position < 0.3
+    assert any("booted again: re-configured" in x for x in lines)
+    assert any("monitor far fired: STOP ARM" in x for x in lines)

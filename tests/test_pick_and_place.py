@@ -160,3 +160,16 @@ def test_hal_hil_decode_reads_the_sensor_and_the_hand_with_the_robot_config(tmp_
     assert any(t.startswith("TPDO1 node 8: 0x7130:01 AI input PV") for t in texts)
     assert any(t.startswith("TPDO1 node 7: 0x6041 Statusword") and "(profile position)" in t
                for t in texts)
+
+
+def test_frames_made_from_the_sensor_or_the_hand_are_left_to_prepare_move():
+    """The check of constant frames before the run asks no sensor or hand (they have no
+    value yet): such a frame is solved when its move runs."""
+    text = """ROT down = ROT(Y, 90 deg);
+    FRAME f = FRAME(down, VECTOR(900, 0, 450) mm + VECTOR(0, 0, 1) * OPENING(hand)),
+          g = FRAME(down, VECTOR(900, 0, 450) mm + VECTOR(0, 0, 0.001) * FORCE(Z) / 1 N * 1 m);
+    MOVE ARM TO f WITH DURATION = 1 s;
+    MOVE ARM TO g WITH DURATION = 1 s;"""
+    with EmbeddedRobot(ROBOT, RACK) as r, MotionRuntime.running(r.master) as rt:
+        ProgramRuntime(compile_program(text, "t.al", r.config.joints, **robot_parts(r.config)),
+                       rt)  # (made without asking either)

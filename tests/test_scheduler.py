@@ -83,6 +83,9 @@ class FakeMachine:
     def print(self, text: str) -> None:
         self.printed.append(text)
 
+    def disabled(self, monitor: int) -> None:
+        pass
+
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         self.owners[onid.opc] = p
         if self.monitors is not None:  # as ProgramRuntime: conclusions are p's dependents

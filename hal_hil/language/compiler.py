@@ -107,6 +107,8 @@ class _Compiler(MoveCompiler):
             raise self.err(ident.pos, f"'{ident.name}' is already declared {old.where}")
         where = f"as {_ARTICLE[kind]} at {ident.pos[0]}:{ident.pos[1]}"
         decl = self.names[ident.name.lower()] = _Decl(kind, ident.name, where, index)
+        if kind == "variable":
+            self.b.code.declared[ident.name] = ident.pos
         return decl
 
     def lookup(self, ident: Ident | Name, kind: str) -> _Decl:

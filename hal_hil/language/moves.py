@@ -124,17 +124,18 @@ class MoveCompiler(u.ExpressionChecker):
     def deproach(self, c: syn.Deproach, to_frames: bool,
                  seen: dict[bool, DeproachSpec]) -> tuple[DeproachSpec, u.Val | None]:
         word = "APPROACH" if c.approach else "DEPARTURE"
+        a_word = "an APPROACH" if c.approach else "a DEPARTURE"
         if not to_frames:
             raise self.err(c.pos, f"WITH {word} needs a move TO a frame (it is a distance "
                                   "along the tool axis)")
         if c.approach in seen:
             raise self.err(c.pos, f"WITH {word} is given twice")
-        d = self.number(self.expr(c.distance), c.distance, f"an {word}")
+        d = self.number(self.expr(c.distance), c.distance, a_word)
         if d.dim != u.LENGTH:
-            raise self.err(c.distance.pos, f"an {word} is a distance, got "
+            raise self.err(c.distance.pos, f"{a_word} is a distance, got "
                                            f"{u.dim_name(d.dim)} ({c.distance.text})")
         if d.const is not None and d.const <= 0:
-            raise self.err(c.distance.pos, f"an {word} must be positive, got {c.distance.text}")
+            raise self.err(c.distance.pos, f"{a_word} must be positive, got {c.distance.text}")
         dur = self.time(c.duration) if c.duration is not None else None
         return DeproachSpec(d.tree, dur.tree if dur else None, c.pos), dur
 

@@ -147,6 +147,7 @@ class Code:
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> joint names
     variables: dict[str, Any] = field(default_factory=dict)  # name -> initial value
     frames: list[str] = field(default_factory=list)  # frame id - 1 -> its source text
+    declared: dict[str, Pos] = field(default_factory=dict)  # variable -> where it is declared
     source: str = "<built>"
     entry: int = 0
 

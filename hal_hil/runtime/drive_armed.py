@@ -23,10 +23,12 @@ SYNC rate (software), and the runtime says so once, before the program runs.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from hal_hil import drive_monitors
+from hal_hil.drive_sdo import MasterError
 from hal_hil.joint_link import JointLink
 from hal_hil.runtime.code import MonitorSpec
 
@@ -85,7 +87,8 @@ class DriveArmed:
     """Which of a program's monitors the drives check, and on which drive's monitor."""
 
     def __init__(self, specs: Sequence[MonitorSpec], links: dict[str, JointLink],
-                 note: Callable[[str], None]) -> None:
+                 note: Callable[[str], None],
+                 groups: dict[str, tuple[str, ...]] | None = None) -> None:
         self.slots: dict[int, Slot] = {}
         used: dict[int, int] = {}  # node id -> monitors taken
         for k, spec in enumerate(specs):
@@ -102,7 +105,11 @@ class DriveArmed:
                 note(f"{where}: {cond.joint}'s drive {why}: checked by the host every SYNC")
                 continue
             used[link.cfg.node_id] = n + 1
-            action = "quick_stop" if spec.stop is not None else "report"
+            # the drive stops its own joint only where the monitor's STOP includes it; a STOP
+            # of other joints is the host's, on the trip's report
+            stops_it = spec.stop is not None and cond.joint in (groups or {}).get(
+                spec.stop, (spec.stop,))
+            action = "quick_stop" if stops_it else "report"
             self.slots[k] = Slot(link, n, cond, action)
             note(f"{where}: checked by {cond.joint}'s drive, its hardware monitor {n} "
                  f"({action.replace('_', ' ')})")
@@ -122,6 +129,24 @@ class DriveArmed:
     def disarm(self, k: int) -> None:
         s = self.slots[k]
         drive_monitors.disarm(s.link, s.number)
+
+    def redefine(self, link: JointLink, going: set[int]) -> None:
+        """``link``'s drive booted again (its table is empty): define its monitors again and
+        enable those of ``going`` (the program's monitors that are started)."""
+        for k, s in self.slots.items():
+            if s.link is link:
+                c = s.condition
+                drive_monitors.define(link, s.number, c.quantity, c.comparison, c.threshold,
+                                      s.action)
+                if k in going:
+                    drive_monitors.enable(link, s.number)
+
+    def disarm_all(self) -> None:
+        """The program has ended (or failed): every drive's bit clear, as far as each drive
+        still answers (one that does not is stopped by the host anyway)."""
+        for s in self.slots.values():
+            with contextlib.suppress(MasterError):  # a lost drive: nothing to clear
+                drive_monitors.disarm(s.link, s.number)
 
     def owner(self, link: JointLink, code: int) -> int | None:
         """The program's monitor an EMCY reports tripping on ``link``'s drive, if any."""

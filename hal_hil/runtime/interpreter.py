@@ -40,6 +40,9 @@ class Machine(Environment, Protocol):
     def monitor_owner(self, onid: Onid, p: Process) -> None:
         """``p`` enabled ``onid``: its conclusions will be ``p``'s dependents."""
 
+    def disabled(self, monitor: int) -> None:
+        """DISABLE ran (interpreter level): a monitor its drive checks stops being checked."""
+
     def affix(self, name: str, parent: str) -> Any:
         """What variable ``name`` holds once affixed to ``parent`` (a frame or the hand)."""
 
@@ -101,6 +104,7 @@ class Interpreter:
                     sched.run_enable(self.onids[a[0]])
                 elif op == "DISABLE":
                     sched.disable(self.onids[a[0]])
+                    m.disabled(a[0])
                 elif op == "SPROUT":
                     sched.sprout(code.labels[a[0]], p)
                 elif op == "TERMINATE":

@@ -105,10 +105,9 @@ class FramePlanner:
         dep, app = spec.departure, spec.approach
         depart = float(evaluate(dep.distance, env)) if dep else 0.0
         approach = float(evaluate(app.distance, env)) if app else 0.0
-        for what, d in (("DEPARTURE", depart), ("APPROACH", approach)):
-            if d < 0:
-                raise ProgramError(f"{what} {d:g} m: a distance along the tool axis is not "
-                                   "negative")
+        for what, spec_d, d in (("a DEPARTURE", dep, depart), ("an APPROACH", app, approach)):
+            if spec_d is not None and not d > 0:  # (0 would drop a segment that is timed)
+                raise ProgramError(f"{what} must be positive, got {d:g} m")
         ms = [_ms(d) for d in durations]
         k = 1 if dep else 0
         frame_vias = [FrameVia(f, v.name, m) for f, v, m in
@@ -160,7 +159,7 @@ class FramePlanner:
                     if spec.approach is not None and v is spec.vias[-1]:
                         d = float(evaluate(spec.approach.distance, env))
                         targets.append((frame.along(TOOL_AXIS, -d), f"approach of {v.name}"))
-                except ProgramError:
+                except (ProgramError, ArithmeticError, ValueError, TypeError, LookupError):
                     continue  # not a constant: prepare move solves it when it runs
                 for f, name in targets:
                     try:
@@ -171,20 +170,34 @@ class FramePlanner:
 
 
 class _Constants:
-    """The environment of a constant expression: a variable the program assigns just once
-    has that value; anything else is not known before the program runs."""
+    """The environment of a constant expression, before the program runs. A variable is a
+    constant when the program never changes it: never assigned (its initial value: a
+    SCALAR's, a FRAME's identity), or assigned once, by its own declaration (``FRAME place =
+    FRAME(...)``), and never affixed. Anything else is not known yet."""
 
     def __init__(self, code: Code) -> None:
-        self.assigned: dict[str, list[tuple]] = {}
+        self.code = code
+        self.assigned: dict[str, list[tuple[tuple, tuple[int, int]]]] = {}
+        self.affixed = {ins.args[0] for ins in code.instructions if ins.op == "AFFIX"}
         for ins in code.instructions:
             if ins.op == "ASSIGN":
-                self.assigned.setdefault(ins.args[0], []).append(ins.args[1])
+                self.assigned.setdefault(ins.args[0], []).append((ins.args[1], ins.pos))
+        self._visiting: set[str] = set()
 
     def variable(self, name: str) -> Any:
-        trees = self.assigned.get(name, [])
-        if len(trees) != 1:
+        assigns = self.assigned.get(name, [])
+        if name in self.affixed or name in self._visiting:
             raise ProgramError(name)
-        return evaluate(trees[0], self)
+        if not assigns:
+            return self.code.variables[name]
+        if len(assigns) != 1 or assigns[0][1] != self.code.declared.get(name):
+            raise ProgramError(name)  # (assigned by a statement: known when it has run)
+        tree = assigns[0][0]
+        self._visiting.add(name)
+        try:
+            return evaluate(tree, self)
+        finally:
+            self._visiting.discard(name)
 
     def joint(self, quantity: str, name: str) -> float:
         raise ProgramError(name)
@@ -194,3 +207,9 @@ class _Constants:
 
     def signals(self, event: int) -> int:
         raise ProgramError("SIGNALS")
+
+    def sensor(self, quantity: str, axis: int) -> float:
+        raise ProgramError(quantity)
+
+    def hand_value(self, quantity: str, hand: str) -> float:
+        raise ProgramError(quantity)

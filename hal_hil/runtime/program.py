@@ -103,7 +103,8 @@ class ProgramRuntime(ProgramEnvironment):
         self._checked = 0  # the last SYNC whose feedback the monitors were checked on
         self._ending: dict[int, int] = {}  # mover pid -> its devices ended, not yet drained
         links = {n: d.link for n, d in zip(motion.names, motion.drivers, strict=True)}
-        self.drive_armed = DriveArmed(code.monitors, links, lambda t: self._note("monitor", t))
+        self.drive_armed = DriveArmed(code.monitors, links, lambda t: self._note("monitor", t),
+                                      code.groups)
         check_feedback_mapped(code, links, skip=frozenset(self.drive_armed.slots))
         self.frames = frame_planner(code, m.cfg.model, motion.names)
         self.effectors = Effectors(m, code)
@@ -192,6 +193,12 @@ class ProgramRuntime(ProgramEnvironment):
             self.monitors.start(onid)
         if onid.opc in self.drive_armed.slots:  # its drive checks it: set its enabled bit
             self.drive_armed.arm(onid.opc)  # (SDO, here at interpreter level, not under the lock)
+
+    def disabled(self, monitor: int) -> None:
+        """DISABLE of a monitor its drive checks: its bit is cleared now, before the next
+        statement can start a move (the servo level's dismissal follows at the next SYNC)."""
+        if monitor in self.drive_armed.slots:
+            self.drive_armed.disarm(monitor)
 
     def _on_trip(self, link, code: int) -> bool:
         """An EMCY: if it is a drive's trip of a monitor of this program that is going, the
@@ -361,9 +368,12 @@ class ProgramRuntime(ProgramEnvironment):
         deadline = self.clock.now() + timeout_s
         try:
             self._run(root, deadline, timeout_s)
-        finally:  # the servo level goes with the program
+        finally:  # the servo level goes with the program, and its monitors on the drives
             self.master.on_sync.remove(self._servo_level)
             self.master.on_feedback.remove(self._check_monitors)
+            if self.motion.on_trip == self._on_trip:
+                self.motion.on_trip = None
+            self.drive_armed.disarm_all()
         m = self.monitors
         for opc, spec in enumerate(self.code.monitors):  # what each monitor did, said once
             if not m.fired[opc]:
@@ -393,6 +403,10 @@ class ProgramRuntime(ProgramEnvironment):
         for lk in self.motion.service_reboots([r.device for r in self.running]):
             self._note("drive", f"node {lk.cfg.node_id} ({lk.cfg.name}) booted again: "
                        "re-configured")
+            # its monitor table is empty again: the program's definitions go back, and the
+            # ones going are enabled again
+            going = {k for k, w in self.monitors.scheduled.items()}
+            self.drive_armed.redefine(lk, going)
 
     def _waiting(self) -> str:
         out = []
