@@ -230,7 +230,8 @@ def monitor_latency() -> dict:
             b.emit("START_MOVE", m, pos=(2, 1))
             b.emit("WAIT", pos=(2, 1))
             b.emit("TERMINATE", pos=(3, 1))
-            pr = ProgramRuntime(b.build(), rt, out=log.append)
+            # (the host's own check: a drive with hardware monitors would take this one)
+            pr = ProgramRuntime(b.build(), rt, out=log.append, drive_monitors=False)
             first = len(syncs) + 1
             watching[0] = True
             pr.run()

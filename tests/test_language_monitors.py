@@ -105,6 +105,18 @@ def test_on_a_plain_drive_the_same_program_is_monitored_by_the_host_and_said_so(
     assert peak > 0.2
 
 
+def test_a_program_can_keep_every_monitor_on_the_host():
+    lines: list[str] = []
+    with EmbeddedRobot() as r:
+        wire = Wire(r)
+        with MotionRuntime.running(r.master) as rt:
+            pr = ProgramRuntime(compile_program(GUARDED, "t.al", r.config.joints), rt,
+                                out=lines.append, drive_monitors=False)
+            pr.run(30)
+    assert not any("checked by" in x for x in lines) and emcys(wire, 1) == []
+    assert pr.history[0].device.status() == {"j1_waist": STARTED | STOPPED}
+
+
 def test_the_drive_stops_the_joint_sooner_than_the_host_does():
     """The same drive, the same stop (quick stop): checked by the drive every servo tick, or
     by the host every SYNC (a condition the drive cannot take: THETA minus a constant)."""

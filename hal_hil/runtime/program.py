@@ -77,7 +77,9 @@ class ProgramRuntime(ProgramEnvironment):
     settle_timeout_s = 5.0
 
     def __init__(self, code: Code, motion: MotionRuntime,
-                 out: Callable[[str], None] = print) -> None:
+                 out: Callable[[str], None] = print, *, drive_monitors: bool = True) -> None:
+        """``drive_monitors=False``: every monitor is checked by the host at SYNC rate, none
+        is put on the drives (to compare, or where a drive's monitors are someone else's)."""
         self.code = code
         self.motion = motion
         self.master = m = motion.master
@@ -103,8 +105,8 @@ class ProgramRuntime(ProgramEnvironment):
         self._checked = 0  # the last SYNC whose feedback the monitors were checked on
         self._ending: dict[int, int] = {}  # mover pid -> its devices ended, not yet drained
         links = {n: d.link for n, d in zip(motion.names, motion.drivers, strict=True)}
-        self.drive_armed = DriveArmed(code.monitors, links, lambda t: self._note("monitor", t),
-                                      code.groups)
+        self.drive_armed = DriveArmed(code.monitors if drive_monitors else [], links,
+                                      lambda t: self._note("monitor", t), code.groups)
         check_feedback_mapped(code, links, skip=frozenset(self.drive_armed.slots))
         self.frames = frame_planner(code, m.cfg.model, motion.names)
         self.effectors = Effectors(m, code)
