@@ -23,12 +23,10 @@ import heapq
 import threading
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from functools import cached_property
 
 from hal_hil.clock import HostTimeoutError
-from hal_hil.joint_drivers import ERROR, STOPPED, MoveError, status_text
-from hal_hil.motion import Device, MotionRuntime, Move
+from hal_hil.joint_drivers import ERROR, STOPPED, MoveError
+from hal_hil.motion import MotionRuntime, Move
 from hal_hil.runtime.affixment import Affixments
 from hal_hil.runtime.checks import check_feedback_mapped, frame_planner
 from hal_hil.runtime.code import Code
@@ -39,33 +37,9 @@ from hal_hil.runtime.expressions import ProgramError
 from hal_hil.runtime.interpreter import Interpreter
 from hal_hil.runtime.monitors import Monitors, Watch
 from hal_hil.runtime.prepare import joint_table
+from hal_hil.runtime.running import Running
 from hal_hil.runtime.scheduler import DEPENDENT_WAIT, EVENT_WAIT, Onid, Process, Scheduler
 from hal_hil.trajectory import TrajectoryError
-
-
-@dataclass(eq=False)
-class Running:
-    """A device a program started: its scheduler record and its THEN points."""
-
-    device: Device
-    record: Process
-    group: str
-    via_times: list[float]  # s from the start, cumulative
-    thens: list[str | None]  # label per via
-    move: Move  # what prepare move made of it (its GO table: the vias in joint values)
-    fired: set[int] = field(default_factory=set)
-    terminating: bool = False
-    then_at: dict[int, float] = field(default_factory=dict)  # via -> clock time its THEN ran
-    started_at: float | None = None  # clock time of the start SYNC
-
-    @cached_property
-    def host_timed(self) -> bool:
-        """A joint in a standard mode (CSP): the host times the THEN points on its own clock;
-        else (segment mode) the drives report them."""
-        return any(d.mode > 0 for d in self.device.drivers)
-
-    def status_line(self) -> str:
-        return ", ".join(f"{n} {status_text(b)}" for n, b in self.device.status().items())
 
 
 class ProgramRuntime(ProgramEnvironment):
