@@ -52,18 +52,17 @@ def write(link: JointLink, index: int, sub: int, value: Any) -> None:
 
 def write_to(node: canopen.RemoteNode, name: str, index: int, sub: int, value: Any) -> None:
     """:func:`write` to any node (``name`` says which in the errors: a drive, the sensor)."""
-    who_ = name
     try:
         data = od_var(node.object_dictionary, index, sub).encode_raw(value)
         node.sdo.download(index, sub, data)
     except canopen.SdoAbortedError as exc:
-        raise MasterError(f"{who_} refused 0x{index:04X}:{sub:02X} = "
+        raise MasterError(f"{name} refused 0x{index:04X}:{sub:02X} = "
                           f"{value!r}: abort 0x{exc.code:08X} ({_abort_text(exc)})") from None
     except canopen.SdoCommunicationError as exc:
-        raise MasterError(f"{who_} did not answer 0x{index:04X}:{sub:02X}: "
+        raise MasterError(f"{name} did not answer 0x{index:04X}:{sub:02X}: "
                           f"{exc}") from None
     except (KeyError, TypeError, ValueError, struct.error) as exc:
-        raise MasterError(f"{who_}: cannot write 0x{index:04X}:{sub:02X} = "
+        raise MasterError(f"{name}: cannot write 0x{index:04X}:{sub:02X} = "
                           f"{value!r}: {exc}") from None
 
 
@@ -74,17 +73,16 @@ def read(link: JointLink, index: int, sub: int = 0) -> Any:
 
 def read_from(node: canopen.RemoteNode, name: str, index: int, sub: int = 0) -> Any:
     """:func:`read` from any node (``name`` says which in the errors)."""
-    who_ = name
     try:
         return od_var(node.object_dictionary, index, sub).decode_raw(node.sdo.upload(index, sub))
     except canopen.SdoAbortedError as exc:
-        raise MasterError(f"{who_}: reading 0x{index:04X}:{sub:02X} refused: "
+        raise MasterError(f"{name}: reading 0x{index:04X}:{sub:02X} refused: "
                           f"abort 0x{exc.code:08X} ({_abort_text(exc)})") from None
     except canopen.SdoCommunicationError as exc:
-        raise MasterError(f"{who_}: reading 0x{index:04X}:{sub:02X} failed: "
+        raise MasterError(f"{name}: reading 0x{index:04X}:{sub:02X} failed: "
                           f"{exc}") from None
     except KeyError:
-        raise MasterError(f"{who_}: 0x{index:04X}:{sub:02X} is not in its EDS") from None
+        raise MasterError(f"{name}: 0x{index:04X}:{sub:02X} is not in its EDS") from None
 
 
 def download_block(link: JointLink, index: int, sub: int, data: bytes) -> None:

@@ -28,6 +28,7 @@ from hal_hil.runtime.expressions import (
     JOINT_FUNCTIONS,
     SENSOR_FUNCTIONS,
     ProgramError,
+    Unknown,
     evaluate,
 )
 
@@ -130,28 +131,6 @@ class JointLike(Protocol):
     prismatic: bool
 
 
-class _Constant:
-    """The environment of constant folding: a constant tree never asks it anything."""
-
-    def variable(self, name: str) -> float:
-        raise AssertionError(name)
-
-    def joint(self, quantity: str, name: str) -> float:
-        raise AssertionError(name)
-
-    def now(self) -> float:
-        raise AssertionError("TIME")
-
-    def signals(self, event: int) -> int:
-        raise AssertionError("SIGNALS")
-
-    def sensor(self, quantity: str, axis: int) -> float:
-        raise AssertionError(quantity)
-
-    def hand_value(self, quantity: str, hand: str) -> float:
-        raise AssertionError(quantity)
-
-
 _COMPARE = {"<", "<=", ">", ">=", "==", "!="}
 
 
@@ -211,7 +190,7 @@ class ExpressionChecker:
         if any(p.const is None for p in parts):
             return Val(tree, dim, None, shown)
         try:
-            value = float(evaluate(tree, _Constant()))
+            value = float(evaluate(tree, Unknown()))  # (a constant tree asks nothing)
         except ProgramError as exc:
             raise self.err(pos, str(exc)) from None
         return Val(("num", value), dim, value, shown)

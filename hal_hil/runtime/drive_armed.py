@@ -118,9 +118,7 @@ class DriveArmed:
     def define(self) -> None:
         """Before anything moves: each monitor's definition on its drive, not enabled."""
         for s in self.slots.values():
-            c = s.condition
-            drive_monitors.define(s.link, s.number, c.quantity, c.comparison, c.threshold,
-                                  s.action)
+            _define(s)
 
     def arm(self, k: int) -> None:
         s = self.slots[k]
@@ -135,9 +133,7 @@ class DriveArmed:
         enable those of ``going`` (the program's monitors that are started)."""
         for k, s in self.slots.items():
             if s.link is link:
-                c = s.condition
-                drive_monitors.define(link, s.number, c.quantity, c.comparison, c.threshold,
-                                      s.action)
+                _define(s)
                 if k in going:
                     drive_monitors.enable(link, s.number)
 
@@ -152,6 +148,11 @@ class DriveArmed:
         """The program's monitor an EMCY reports tripping on ``link``'s drive, if any."""
         n = drive_monitors.trip_number(code)
         return None if n is None else self._by_trip.get((link.cfg.node_id, n))
+
+
+def _define(s: Slot) -> None:
+    c = s.condition
+    drive_monitors.define(s.link, s.number, c.quantity, c.comparison, c.threshold, s.action)
 
 
 def _text(c: DriveCondition) -> str:

@@ -57,6 +57,30 @@ class Environment(Protocol):
         ...
 
 
+class Unknown:
+    """The environment of a constant expression: everything outside the tree is unknown, and
+    asking for it is a ProgramError naming what was asked (the compiler's constant folding;
+    the check of constant frames before a run, which knows some variables: a subclass)."""
+
+    def variable(self, name: str) -> Any:
+        raise ProgramError(name)
+
+    def joint(self, quantity: str, name: str) -> float:
+        raise ProgramError(name)
+
+    def now(self) -> float:
+        raise ProgramError("TIME")
+
+    def signals(self, event: int) -> int:
+        raise ProgramError("SIGNALS")
+
+    def sensor(self, quantity: str, axis: int) -> float:
+        raise ProgramError(quantity)
+
+    def hand_value(self, quantity: str, hand: str) -> float:
+        raise ProgramError(quantity)
+
+
 JOINT_FUNCTIONS = ("THETA", "VELOCITY", "TORQUE", "ERROR")
 SENSOR_FUNCTIONS = ("FORCE", "MOMENT")  # the wrist force/torque sensor, its own axes
 HAND_FUNCTIONS = ("GRIP", "OPENING")  # the hand's grip force (N) and opening (m)

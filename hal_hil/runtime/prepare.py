@@ -30,7 +30,7 @@ from hal_hil.frame_moves import (
 from hal_hil.frames import Frame
 from hal_hil.kinematics import ArmKinematics, KinematicsError, StanfordArmIK
 from hal_hil.runtime.code import Code, MoveSpec
-from hal_hil.runtime.expressions import Environment, ProgramError, evaluate
+from hal_hil.runtime.expressions import Environment, ProgramError, Unknown, evaluate
 from hal_hil.straight import straight_go_table
 from hal_hil.trajectory import GoTable, Via
 
@@ -115,24 +115,27 @@ class FramePlanner:
         frame_list = deproached(self.kin.forward(here), frame_vias, departure=depart,
                                 departure_ms=ms[0], approach=approach,
                                 approach_ms=ms[-2] if app else 0, tool_axis=TOOL_AXIS)
-        ids = ([0] if dep else []) + [v.frame for v in spec.vias[:-1]] \
-            + ([spec.vias[-1].frame] if app else []) + [spec.vias[-1].frame]
-        thens = ([None] if dep else []) + [v.then for v in spec.vias[:-1]] \
-            + ([None] if app else []) + [spec.vias[-1].then]
+        # per frame of the seed's list: its id (the frame word) and its THEN code
+        goal = spec.vias[-1]
+        marks = [(0, None)] * bool(dep) + [(v.frame, v.then) for v in spec.vias[:-1]] \
+            + [(goal.frame, None)] * bool(app) + [(goal.frame, goal.then)]
         try:
             if spec.straight is None:
-                go, ends = solve_frames(here, frame_list, self.solve), list(range(len(ids)))
+                go, ends = solve_frames(here, frame_list, self.solve), list(range(len(marks)))
             else:
                 go, ends = straight_go_table(here, frame_list, self.solve, self.kin.forward,
                                              float(evaluate(spec.straight, env)))
         except KinematicsError as exc:
             raise ProgramError(str(exc)) from None
-        at_end = dict(zip(ends, range(len(ids)), strict=True))  # via -> the frame it ends
-        vias = tuple(Via(v.positions, v.duration_ms, i + 1,
-                         ids[at_end[i]] if i in at_end else 0) for i, v in enumerate(go.vias))
+        # a via STRAIGHT added is no frame and has no THEN code
+        at = [(0, None)] * len(go.vias)
+        for end, mark in zip(ends, marks, strict=True):
+            at[end] = mark
+        vias = tuple(Via(v.positions, v.duration_ms, i + 1, at[i][0])
+                     for i, v in enumerate(go.vias))
         return Prepared(GoTable(go.start, vias),
                         _cumulative([v.duration_ms * 1e-3 for v in go.vias]),
-                        [thens[at_end[i]] if i in at_end else None for i in range(len(vias))])
+                        [then for _, then in at])
 
     @staticmethod
     def _frame(x: tuple, name: str, env: Environment) -> Frame:
@@ -169,7 +172,7 @@ class FramePlanner:
                                            ) from None
 
 
-class _Constants:
+class _Constants(Unknown):
     """The environment of a constant expression, before the program runs. A variable is a
     constant when the program never changes it: never assigned (its initial value: a
     SCALAR's, a FRAME's identity), or assigned once, by its own declaration (``FRAME place =
@@ -198,18 +201,3 @@ class _Constants:
             return evaluate(tree, self)
         finally:
             self._visiting.discard(name)
-
-    def joint(self, quantity: str, name: str) -> float:
-        raise ProgramError(name)
-
-    def now(self) -> float:
-        raise ProgramError("TIME")
-
-    def signals(self, event: int) -> int:
-        raise ProgramError("SIGNALS")
-
-    def sensor(self, quantity: str, axis: int) -> float:
-        raise ProgramError(quantity)
-
-    def hand_value(self, quantity: str, hand: str) -> float:
-        raise ProgramError(quantity)

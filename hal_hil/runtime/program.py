@@ -381,8 +381,7 @@ class ProgramRuntime(ProgramEnvironment):
                        "re-configured")
             # its monitor table is empty again: the program's definitions go back, and the
             # ones going are enabled again
-            going = {k for k, w in self.monitors.scheduled.items()}
-            self.drive_armed.redefine(lk, going)
+            self.drive_armed.redefine(lk, set(self.monitors.scheduled))
 
     def _waiting(self) -> str:
         out = []
