@@ -242,16 +242,8 @@ def load_robot_config(path: str | Path) -> RobotConfig:
     ids: set[int] = set()
     for i, j in enumerate(joints_raw):
         r = _Reader(path, j, f"joints[{i}]")
-        node_id = r.number("node_id", 1, 127, integer=True)
-        if node_id in ids:
-            raise ConfigError(path, r.key("node_id"), f"node id {node_id} is used twice")
-        if node_id == master_id:  # one heartbeat COB-ID (0x700 + id) for two nodes
-            raise ConfigError(path, r.key("node_id"), f"node id {node_id} is the master's "
-                              "own (master.node_id)")
-        ids.add(node_id)
-        eds = path.parent / r.get("eds", str)
-        if not eds.is_file():
-            raise ConfigError(path, r.key("eds"), f"no such file {eds}")
+        node_id = _node_id(r, ids, master_id)
+        eds = _eds(r)
         cpu = r.get("counts_per_unit", (int, float), None)
         if cpu is None:
             enc = r.number("encoder_counts", 1, 2**31, integer=True)
@@ -293,6 +285,8 @@ def load_robot_config(path: str | Path) -> RobotConfig:
 
 
 def _node_id(r: _Reader, ids: set[int], master_id: int) -> int:
+    """A drive's or the sensor's ``node_id``: 1..127, once, not the master's (one heartbeat
+    COB-ID, 0x700 + id, for two nodes)."""
     node_id = r.number("node_id", 1, 127, integer=True)
     if node_id in ids:
         raise ConfigError(r.path, r.key("node_id"), f"node id {node_id} is used twice")
